@@ -1,0 +1,15 @@
+/* locostyle.h - the public header of the LocoStyle native core (prefix ls_).
+ * Pure C11 over flat float buffers; links against OpenBLAS.
+ *   ls_common.h  status codes and error records
+ *   ls_bvh.h     BVH reading, writing and forward kinematics
+ *   ls_nn.h      layers, Adam, ConvAE, VAE and CVAE (training and sampling)
+ *   ls_store.h   versioned, checksummed, atomically saved tensor files
+ *   ls_motion.h  motion features, contacts and rotation fitting */
+#ifndef LOCOSTYLE_H
+#define LOCOSTYLE_H
+#include "ls_common.h"
+#include "ls_bvh.h"
+#include "ls_nn.h"
+#include "ls_store.h"
+#include "ls_motion.h"
+#endif
