@@ -46,7 +46,8 @@ static int module_exec(PyObject *m)
     if (PyModule_AddObject(m, "BVHError", st->bvh_error) < 0) return -1;
     if (PyModule_AddObject(m, "ModelError", st->model_error) < 0) return -1;
     if (PyModule_AddObject(m, "Cancelled", st->cancelled) < 0) return -1;
-    if (ls_bind_bvh(m) < 0 || ls_bind_nn(m) < 0 || ls_bind_store(m) < 0 || ls_bind_motion(m) < 0)
+    if (ls_bind_bvh(m) < 0 || ls_bind_nn(m) < 0 || ls_bind_store(m) < 0 || ls_bind_motion(m) < 0 ||
+        ls_bind_pose(m) < 0)
         return -1;
     return 0;
 }

@@ -4,7 +4,8 @@
  *   ls_bvh.h     BVH reading, writing and forward kinematics
  *   ls_nn.h      layers, Adam, ConvAE, VAE and CVAE (training and sampling)
  *   ls_store.h   versioned, checksummed, atomically saved tensor files
- *   ls_motion.h  motion features, contacts and rotation fitting */
+ *   ls_motion.h  motion features (66-number frames), contacts
+ *   ls_pose.h    rotations from positions, two-bone leg IK */
 #ifndef LOCOSTYLE_H
 #define LOCOSTYLE_H
 #include "ls_common.h"
@@ -12,4 +13,5 @@
 #include "ls_nn.h"
 #include "ls_store.h"
 #include "ls_motion.h"
+#include "ls_pose.h"
 #endif
