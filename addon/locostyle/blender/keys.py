@@ -1,0 +1,71 @@
+"""Fast keyframe writing: ``keyframe_points.add`` + ``foreach_set`` + ``fcurve.update``.
+
+(``keyframe_insert`` per frame is three orders of magnitude slower; see the field notes.)
+"""
+from __future__ import annotations
+
+from typing import Iterable
+
+import bpy
+import numpy as np
+
+LINEAR = 1  # the enum value of 'LINEAR' in FCurveKeyframePoints.interpolation
+
+
+def new_action(obj: bpy.types.ID, name: str) -> bpy.types.Action:
+    """A fresh action assigned to ``obj`` (animation data created when missing)."""
+    action = bpy.data.actions.new(name)
+    if obj.animation_data is None:
+        obj.animation_data_create()
+    obj.animation_data.action = action
+    return action
+
+
+def write_curve(action: bpy.types.Action, data_path: str, index: int, values: np.ndarray,
+                frame_start: float = 1.0, group: str | None = None, constant_tol: float = 0.0,
+                frames: np.ndarray | None = None) -> bpy.types.FCurve:
+    """One F-Curve with a linear key per value, frames ``frame_start, frame_start+1, ...``
+    (or the given ``frames``).  A curve whose values stay within ``constant_tol`` of its
+    first value gets a single key, which evaluates identically at every frame."""
+    values = np.asarray(values, dtype=np.float32).ravel()
+    fcurve = action.fcurves.find(data_path, index=index)
+    if fcurve is None:
+        fcurve = action.fcurves.new(data_path, index=index, action_group=group or "")
+    else:
+        fcurve.keyframe_points.clear()
+    if frames is None:
+        frames = frame_start + np.arange(values.size, dtype=np.float32)
+    if constant_tol >= 0 and values.size > 1 and float(np.abs(values - values[0]).max()) <= constant_tol:
+        values, frames = values[:1], np.asarray(frames[:1], dtype=np.float32)
+    n = values.size
+    co = np.empty((n, 2), dtype=np.float32)
+    co[:, 0] = frames
+    co[:, 1] = values
+    points = fcurve.keyframe_points
+    points.add(n)
+    points.foreach_set("co", co.ravel())
+    points.foreach_set("interpolation", np.full(n, LINEAR, dtype=np.int8))
+    fcurve.update()
+    return fcurve
+
+
+def write_curves(action: bpy.types.Action, curves: Iterable[tuple[str, int, str, np.ndarray]],
+                 frame_start: float = 1.0, constant_tol: float = 0.0) -> int:
+    """Write many curves ``(data_path, index, group, values)``; returns the key count."""
+    total = 0
+    for data_path, index, group, values in curves:
+        fc = write_curve(action, data_path, index, values, frame_start, group, constant_tol)
+        total += len(fc.keyframe_points)
+    return total
+
+
+def continuous_quaternions(quats: np.ndarray) -> np.ndarray:
+    """Flip signs along the time axis (axis 0) so consecutive quaternions stay in the
+    same hemisphere, which keeps interpolation between keys short."""
+    quats = np.array(quats, dtype=np.float64, copy=True)
+    if len(quats) < 2:
+        return quats
+    dots = np.sum(quats[1:] * quats[:-1], axis=-1)
+    flips = np.cumsum(dots < 0, axis=0) % 2 == 1
+    quats[1:][flips] *= -1.0
+    return quats
