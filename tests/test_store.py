@@ -1,0 +1,215 @@
+"""Tests of locostyle.store: round trips, damaged files and atomic saving."""
+import json
+import os
+import resource
+import signal
+import struct
+import zlib
+
+import numpy as np
+import pytest
+
+import locostyle
+from locostyle import store
+
+
+def small_tensors():
+    return {
+        "convae/w": np.arange(12, dtype=np.float32).reshape(3, 4) * 0.5,
+        "convae/b": np.array([1e-8, -3.5e6], dtype=np.float32),
+        "ids": np.array([[1, -2], [2**31 - 1, -(2**31)]], dtype=np.int32),
+        "mask": np.array([0, 1, 255], dtype=np.uint8),
+    }
+
+
+def test_round_trip_keeps_values_shapes_dtypes_and_metadata(tmp_path):
+    path = tmp_path / "m.lss"
+    meta = {"kind": "convae", "style": "fière", "shape": [60, 66], "nested": {"a": 1.5}}
+    store.save(path, small_tensors(), meta)
+    tensors, got = store.load(path)
+    assert got == meta
+    assert list(tensors) == list(small_tensors())
+    for name, arr in small_tensors().items():
+        assert tensors[name].dtype == arr.dtype
+        assert tensors[name].shape == arr.shape
+        np.testing.assert_array_equal(tensors[name], arr)
+    tensors["convae/w"][0, 0] = 7.0  # loaded arrays are writable copies
+    assert tensors["convae/w"][0, 0] == 7.0
+
+
+def test_conversions_scalars_and_empty_arrays(tmp_path):
+    path = tmp_path / "c.lss"
+    store.save(path, {"f64": np.ones((2, 2)), "i64": np.arange(3), "b": np.array([True, False]),
+                      "scalar": np.float32(2.5), "empty": np.zeros((0, 5), np.float32),
+                      "strided": np.arange(20, dtype=np.float32).reshape(4, 5)[:, ::2]}, {})
+    t, meta = store.load(path)
+    assert meta == {}
+    assert t["f64"].dtype == np.float32 and t["i64"].dtype == np.int32 and t["b"].dtype == np.uint8
+    assert t["scalar"].shape == () and float(t["scalar"]) == 2.5
+    assert t["empty"].shape == (0, 5)
+    np.testing.assert_array_equal(t["strided"], np.arange(20).reshape(4, 5)[:, ::2])
+    with pytest.raises(ValueError, match="int32"):
+        store.save(path, {"big": np.array([2**40])}, {})
+    with pytest.raises(ValueError, match="complex"):
+        store.save(path, {"z": np.ones(2, np.complex64)}, {})
+
+
+def test_many_prefixed_entries(tmp_path):
+    path = tmp_path / "lib.lss"
+    tensors = {f"vae/style{i // 6}/prim{i % 6}/w": np.full((2,), i, np.float32) for i in range(1200)}
+    store.save(path, tensors, {"styles": 200})
+    t, _ = store.load(path)
+    assert len(t) == 1200
+    sub = store.with_prefix(t, "vae/style17/")
+    assert sorted(sub) == [f"prim{k}/w" for k in range(6)]
+    assert sub["prim3/w"][0] == 17 * 6 + 3
+
+
+def test_truncation_at_every_byte_gives_model_error(tmp_path):
+    path = tmp_path / "src.lss"
+    store.save(path, small_tensors(), {"kind": "test"})
+    data = path.read_bytes()
+    cut = tmp_path / "cut.lss"
+    for n in range(len(data)):
+        cut.write_bytes(data[:n])
+        with pytest.raises(locostyle.ModelError) as info:
+            store.load(cut)
+        assert "cut.lss" in str(info.value)
+        assert ("truncated" in str(info.value)) or ("empty" in str(info.value)), (n, str(info.value))
+    assert issubclass(locostyle.ModelError, ValueError)
+
+
+def test_cut_inside_an_entry_names_it(tmp_path):
+    path = tmp_path / "src.lss"
+    store.save(path, {"first": np.zeros(100, np.float32), "second": np.ones(100, np.float32)}, {})
+    data = path.read_bytes()
+    (tmp_path / "cut.lss").write_bytes(data[: len(data) - 100])
+    with pytest.raises(locostyle.ModelError, match=r"entry 'second' is truncated at byte \d+"):
+        store.load(tmp_path / "cut.lss")
+
+
+def test_flipped_bytes_give_model_error(tmp_path):
+    path = tmp_path / "src.lss"
+    store.save(path, small_tensors(), {"kind": "test"})
+    data = bytearray(path.read_bytes())
+    bad = tmp_path / "bad.lss"
+    for i in range(len(data)):
+        for bit in (0x01, 0x80):
+            data[i] ^= bit
+            bad.write_bytes(bytes(data))
+            data[i] ^= bit
+            with pytest.raises(locostyle.ModelError):
+                store.load(bad)
+    # a flip in an entry's data names the entry
+    pos = bytes(data).find(small_tensors()["convae/b"].tobytes())
+    data[pos + 1] ^= 0x04
+    bad.write_bytes(bytes(data))
+    with pytest.raises(locostyle.ModelError, match="checksum mismatch in entry 'convae/b'"):
+        store.load(bad)
+
+
+def test_empty_file_directory_missing_and_foreign_file(tmp_path):
+    (tmp_path / "empty.lss").write_bytes(b"")
+    with pytest.raises(locostyle.ModelError, match=r"empty\.lss' is empty"):
+        store.load(tmp_path / "empty.lss")
+    with pytest.raises(OSError, match="is a directory"):
+        store.load(tmp_path)
+    with pytest.raises(OSError, match="nothere.lss"):
+        store.load(tmp_path / "nothere.lss")
+    (tmp_path / "walk.bvh").write_text("HIERARCHY\nROOT Hips\n{\n")
+    with pytest.raises(locostyle.ModelError, match="bad magic"):
+        store.load(tmp_path / "walk.bvh")
+
+
+def _patch_header(data: bytearray, offset: int, fmt: str, value) -> None:
+    struct.pack_into(fmt, data, offset, value)
+    struct.pack_into("<I", data, 68, zlib.crc32(bytes(data[:68])))
+
+
+def test_wrong_version_is_named(tmp_path):
+    path = tmp_path / "v.lss"
+    store.save(path, small_tensors(), {})
+    data = bytearray(path.read_bytes())
+    assert data[:8] == b"LSSTORE\0" and struct.unpack_from("<I", data, 8)[0] == store.FORMAT_VERSION
+    _patch_header(data, 8, "<I", 9)
+    path.write_bytes(bytes(data))
+    with pytest.raises(locostyle.ModelError, match="unsupported format version 9"):
+        store.load(path)
+
+
+def test_huge_declared_size_is_rejected_without_allocating(tmp_path):
+    path = tmp_path / "h.lss"
+    store.save(path, small_tensors(), {})
+    data = bytearray(path.read_bytes())
+    _patch_header(data, 24, "<Q", 2**62)  # table size
+    path.write_bytes(bytes(data))
+    with pytest.raises(locostyle.ModelError, match="inconsistent header"):
+        store.load(path)
+
+
+def test_file_checksum_is_crc32_of_the_content(tmp_path):
+    path = tmp_path / "k.lss"
+    store.save(path, small_tensors(), {"a": 1})
+    data = path.read_bytes()
+    assert data[-4:] == b"LSND"
+    assert struct.unpack("<I", data[-8:-4])[0] == zlib.crc32(data[:-8])
+
+
+def test_failed_save_leaves_the_old_file(tmp_path):
+    path = tmp_path / "model.lss"
+    store.save(path, small_tensors(), {"version": "old"})
+    before = path.read_bytes()
+    old_limit = resource.getrlimit(resource.RLIMIT_FSIZE)
+    old_handler = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    try:
+        # a file size limit makes the write fail part way, as a full disk would
+        resource.setrlimit(resource.RLIMIT_FSIZE, (50_000, old_limit[1]))
+        with pytest.raises(OSError, match="model.lss"):
+            store.save(path, {"big": np.zeros(100_000, np.float32)}, {"version": "new"})
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, old_limit)
+        signal.signal(signal.SIGXFSZ, old_handler)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.lss"]  # no temporary left
+    # an unserialisable metadata value fails before anything is written
+    with pytest.raises(TypeError):
+        store.save(path, {"a": np.zeros(1)}, {"bad": object()})
+    assert path.read_bytes() == before
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can write into read-only folders")
+def test_save_into_read_only_folder_fails_cleanly(tmp_path):
+    path = tmp_path / "ro.lss"
+    store.save(path, small_tensors(), {"v": 1})
+    before = path.read_bytes()
+    tmp_path.chmod(0o555)
+    try:
+        with pytest.raises(OSError):
+            store.save(path, small_tensors(), {"v": 2})
+    finally:
+        tmp_path.chmod(0o755)
+    assert path.read_bytes() == before
+
+
+def test_save_replaces_atomically_and_keeps_mode(tmp_path):
+    path = tmp_path / "m.lss"
+    store.save(path, {"a": np.zeros(3, np.float32)}, {"v": 1})
+    path.chmod(0o640)
+    store.save(path, {"a": np.ones(3, np.float32)}, {"v": 2})
+    t, meta = store.load(path)
+    assert meta == {"v": 2} and t["a"].tolist() == [1, 1, 1]
+    assert (path.stat().st_mode & 0o777) == 0o640
+
+
+def test_bad_names_and_non_json_metadata(tmp_path):
+    with pytest.raises(ValueError, match="empty name"):
+        store.save(tmp_path / "n.lss", {"": np.zeros(1)}, {})
+    with pytest.raises(TypeError):
+        store.save(tmp_path / "n.lss", {3: np.zeros(1)}, {})
+    # metadata written by the native layer that is not JSON is reported as a ModelError
+    from locostyle import _native
+
+    _native.store_save(str(tmp_path / "j.lss"), [], "not json {")
+    with pytest.raises(locostyle.ModelError, match="not valid JSON"):
+        store.load(tmp_path / "j.lss")
+    assert json.loads(json.dumps({"ok": 1})) == {"ok": 1}
