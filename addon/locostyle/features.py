@@ -187,7 +187,8 @@ def root_trajectory(positions, frame_time: float, sigma: float = FACING_SIGMA
     pos = _check_positions(positions)
     nat = _native()
     if nat is not None:
-        heading = nat.motion_heading(pos, float(frame_time), float(sigma / frame_time))
+        heading = np.empty(pos.shape[0], dtype=np.float64)
+        nat.motion_heading(pos, pos.shape[0], float(sigma / frame_time), heading)
     else:
         heading = heading_numpy(pos, frame_time, sigma)
     return pos[:, 0, [0, 2]].astype(np.float64), np.asarray(heading, dtype=np.float64)
@@ -206,7 +207,10 @@ def positions_to_features(positions, frame_time: float, floor: float | None = No
     nat = _native()
     if nat is None:
         return positions_to_features_numpy(pos, frame_time, floor, sigma)
-    return nat.motion_features(pos, float(frame_time), float(floor), float(sigma / frame_time))
+    out = np.empty((pos.shape[0], N_CHANNELS), dtype=np.float32)
+    nat.motion_features(pos, pos.shape[0], float(frame_time), float(floor),
+                        float(sigma / frame_time), out, None)
+    return out
 
 
 def features_to_positions(features, frame_time: float,
@@ -221,4 +225,6 @@ def features_to_positions(features, frame_time: float,
     nat = _native()
     if nat is None:
         return features_to_positions_numpy(feat, frame_time, (x0, z0), start_heading)
-    return nat.motion_positions(feat, float(frame_time), x0, z0, float(start_heading))
+    out = np.empty((feat.shape[0], sk.N_JOINTS, 3), dtype=np.float32)
+    nat.motion_positions(feat, feat.shape[0], float(frame_time), x0, z0, float(start_heading), out)
+    return out
