@@ -154,8 +154,8 @@ def import_empties(motion, name: str | None = None, scale: float = 1.0, y_up: bo
 def create_joint_empties(name: str, labels: Sequence[str], positions: np.ndarray, frame_start: int = 1,
                          collection: bpy.types.Collection | None = None, size: float = 0.03,
                          parent: bpy.types.Object | None = None) -> bpy.types.Object:
-    """A root empty ``name`` with one child empty per label animated along
-    ``positions`` (F, N, 3), Blender axes, in the root's space."""
+    """A root empty ``name`` (or the given ``parent``) with one child empty per label
+    animated along ``positions`` (F, N, 3), Blender axes, in the root's space."""
     collection = collection or bpy.context.scene.collection
     root = parent
     if root is None:
@@ -163,15 +163,27 @@ def create_joint_empties(name: str, labels: Sequence[str], positions: np.ndarray
         root.empty_display_type = 'ARROWS'
         root.empty_display_size = 0.2
         collection.objects.link(root)
+    create_empties(name, labels, positions, root, frame_start, collection, size)
+    return root
+
+
+def create_empties(prefix: str, labels: Sequence[str], positions: np.ndarray, parent: bpy.types.Object,
+                   frame_start: int = 1, collection: bpy.types.Collection | None = None,
+                   size: float = 0.03) -> list[bpy.types.Object]:
+    """Child empties ``{prefix}_{label}`` of ``parent`` animated along ``positions``
+    (F, N, 3) in the parent's space; returns them in label order."""
+    collection = collection or bpy.context.scene.collection
+    out = []
     for k, label in enumerate(labels):
-        empty = bpy.data.objects.new(f"{name}_{label}", None)
+        empty = bpy.data.objects.new(f"{prefix}_{label}", None)
         empty.empty_display_type = 'SPHERE'
         empty.empty_display_size = size
         collection.objects.link(empty)
-        empty.parent = root
+        empty.parent = parent
         action = keys.new_action(empty, empty.name)
         keys.write_curves(action, [("location", i, "Location", positions[:, k, i]) for i in range(3)], frame_start)
-    return root
+        out.append(empty)
+    return out
 
 
 def bvh_files(folder: str) -> list[str]:

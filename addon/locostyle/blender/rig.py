@@ -1,0 +1,386 @@
+"""Characters driven by joint positions: empties per joint, constraints, pole targets.
+
+A character is a root empty (its placement in the scene) holding
+- one empty per canonical joint, animated with the joint's world position,
+- four pole empties (knees and elbows),
+- an armature whose bones follow the empties through constraints:
+  Hips COPY_LOCATION; DAMPED_TRACK (bone axis to the child joint) plus LOCKED_TRACK
+  (twist, towards a reference joint) for hips, spine, chest, neck, shoulders and feet;
+  two-bone IK chains with pole targets for legs and arms.  Leaves (head, hands, toes)
+  keep their parent's orientation since no joint lies beyond them.
+
+The same constraint set drives a user's own armature through a bone map
+(``drive_armature``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import bpy
+import numpy as np
+
+from . import armature as arm
+from . import keys
+from .importer import create_empties
+
+CANONICAL_JOINTS = (
+    "Hips", "Spine", "Chest", "Neck", "Head",
+    "Shoulder_L", "UpperArm_L", "LowerArm_L", "Hand_L",
+    "Shoulder_R", "UpperArm_R", "LowerArm_R", "Hand_R",
+    "UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L",
+    "UpperLeg_R", "LowerLeg_R", "Foot_R", "Toes_R",
+)
+
+# bone -> (joint its axis tracks, joint that fixes its twist)
+TRACKED = {
+    "Hips": ("Spine", "UpperLeg_L"),
+    "Spine": ("Chest", "Shoulder_L"),
+    "Chest": ("Neck", "Shoulder_L"),
+    "Neck": ("Head", "Shoulder_L"),
+    "Shoulder_L": ("UpperArm_L", "Neck"),
+    "Shoulder_R": ("UpperArm_R", "Neck"),
+    "Foot_L": ("Toes_L", "LowerLeg_L"),
+    "Foot_R": ("Toes_R", "LowerLeg_R"),
+}
+# limb -> (upper bone, lower bone, end joint, bend side: +1 front (knees), -1 back (elbows))
+LIMBS = {
+    "Leg_L": ("UpperLeg_L", "LowerLeg_L", "Foot_L", 1.0),
+    "Leg_R": ("UpperLeg_R", "LowerLeg_R", "Foot_R", 1.0),
+    "Arm_L": ("UpperArm_L", "LowerArm_L", "Hand_L", -1.0),
+    "Arm_R": ("UpperArm_R", "LowerArm_R", "Hand_R", -1.0),
+}
+POLE_ANGLES = (0.0, np.pi / 2, -np.pi / 2, np.pi)
+TWIST_AXES = ('TRACK_X', 'TRACK_Z', 'TRACK_NEGATIVE_X', 'TRACK_NEGATIVE_Z')
+
+
+@dataclass
+class Character:
+    """Names of the objects that make one character (names survive undo; objects don't)."""
+    root: str
+    armature: str
+    targets: list[str]
+    body: str | None = None
+
+    def objects(self) -> dict[str, bpy.types.Object]:
+        found = {"root": bpy.data.objects.get(self.root), "armature": bpy.data.objects.get(self.armature)}
+        if self.body:
+            found["body"] = bpy.data.objects.get(self.body)
+        return found
+
+
+def _index(names: Sequence[str]) -> dict[str, int]:
+    return {n: i for i, n in enumerate(names)}
+
+
+def forward_directions(positions: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """(F, 3) horizontal facing direction per frame (Blender axes): perpendicular to
+    the hips' across-vector and the vertical."""
+    ix = _index(names)
+    across = positions[:, ix["UpperLeg_L"]] - positions[:, ix["UpperLeg_R"]]
+    fwd = np.cross(np.array([0.0, 0.0, 1.0]), across)
+    fwd[:, 2] = 0.0
+    norm = np.linalg.norm(fwd, axis=1, keepdims=True)
+    return np.where(norm > 1e-9, fwd / np.maximum(norm, 1e-12), np.array([0.0, -1.0, 0.0]))
+
+
+def pole_positions(positions: np.ndarray, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """Per limb, (F, 3) pole target positions: in the plane of the chain, on the side
+    the middle joint bends to; a nearly straight limb falls back smoothly on the
+    body's facing direction (front for knees, back for elbows)."""
+    ix = _index(names)
+    fwd = forward_directions(positions, names)
+    poles = {}
+    for limb, (upper, lower, end, side) in LIMBS.items():
+        a, b, c = positions[:, ix[upper]], positions[:, ix[lower]], positions[:, ix[end]]
+        axis = c - a
+        axis_len = np.linalg.norm(axis, axis=1, keepdims=True)
+        axis = axis / np.maximum(axis_len, 1e-12)
+        length = float(np.median(np.linalg.norm(b - a, axis=1) + np.linalg.norm(c - b, axis=1)))
+        bend = b - (a + c) * 0.5
+        bend -= np.sum(bend * axis, axis=1, keepdims=True) * axis
+        hint = side * fwd - np.sum(side * fwd * axis, axis=1, keepdims=True) * axis
+        direction = bend + 0.002 * length * hint
+        direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-12)
+        poles[limb] = b + direction * 0.5 * length
+    return poles
+
+
+# rest direction of each canonical joint's offset from its parent (Y up, facing +Z, left +X)
+TPOSE_DIRECTIONS = {
+    "Spine": (0, 1, 0), "Chest": (0, 1, 0), "Neck": (0, 1, 0), "Head": (0, 1, 0),
+    "Shoulder_L": (0.35, 0.94, 0), "UpperArm_L": (1, 0, 0), "LowerArm_L": (1, 0, 0), "Hand_L": (1, 0, 0),
+    "Shoulder_R": (-0.35, 0.94, 0), "UpperArm_R": (-1, 0, 0), "LowerArm_R": (-1, 0, 0), "Hand_R": (-1, 0, 0),
+    "UpperLeg_L": (0.95, -0.3, 0), "LowerLeg_L": (0, -1, 0), "Foot_L": (0, -1, 0), "Toes_L": (0, -0.62, 0.78),
+    "UpperLeg_R": (-0.95, -0.3, 0), "LowerLeg_R": (0, -1, 0), "Foot_R": (0, -1, 0), "Toes_R": (0, -0.62, 0.78),
+}
+
+
+def tpose_heads(joint_names: Sequence[str], parents: Sequence[int], lengths: np.ndarray) -> np.ndarray:
+    """Rest joint positions (Y up, metres) of a canonical skeleton in a T-pose with the
+    given bone lengths (length of each joint's offset from its parent), feet on the floor."""
+    heads = np.zeros((len(joint_names), 3))
+    for j, (name, p) in enumerate(zip(joint_names, parents)):
+        if p >= 0:
+            d = np.asarray(TPOSE_DIRECTIONS[name], dtype=np.float64)
+            heads[j] = heads[p] + d / np.linalg.norm(d) * lengths[j]
+    heads[:, 1] -= heads[:, 1].min()
+    return heads
+
+
+def canonical_rest(skeleton) -> tuple[np.ndarray, list[int]]:
+    """Rest joint positions (Blender axes, metres) and parents of a library skeleton.
+
+    Canonical skeletons get a T-pose built from their bone lengths (BVH offsets often
+    describe a rest pose with every bone along one axis); others keep their offsets."""
+    parents = [int(p) for p in np.asarray(skeleton.parents)]
+    names = list(skeleton.joint_names)
+    offsets = np.asarray(skeleton.offsets, dtype=np.float64)
+    if set(TPOSE_DIRECTIONS) <= set(names) and all(n in TPOSE_DIRECTIONS for i, n in enumerate(names) if parents[i] >= 0):
+        heads = tpose_heads(names, parents, np.linalg.norm(offsets, axis=1))
+    else:
+        heads = arm.rest_heads(parents, offsets)
+    return arm.to_z_up(heads), parents
+
+
+def canonical_roll_refs(heads: np.ndarray, tails: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """Z-axis directions for the canonical bones: towards the twist reference joint for
+    tracked bones, towards the bending side for limb bones, defaults elsewhere."""
+    ix = _index(names)
+    refs = arm.default_roll_refs(heads, tails)
+    for bone, (_, ref) in TRACKED.items():
+        if bone in ix and ref in ix:
+            refs[ix[bone]] = heads[ix[ref]] - heads[ix[bone]]
+    if all(n in ix for limb in LIMBS.values() for n in limb[:3]) and "UpperLeg_L" in ix:
+        # limb bones face the bend (pole) side, so their X axis is the chain's normal
+        poles = pole_positions(heads[None], names)
+        for limb, (upper, lower, end, side) in LIMBS.items():
+            refs[ix[upper]] = poles[limb][0] - heads[ix[upper]]
+            refs[ix[lower]] = poles[limb][0] - heads[ix[lower]]
+    return refs
+
+
+def rest_from_positions(positions: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """Rest heads (Blender axes) from one sampled frame (J, 3): the hips moved over
+    the origin and the body turned to face -Y.  Using a frame of the motion itself
+    keeps every branch (shoulders on the chest, legs on the hips) exactly where the
+    motion has it, which a generic T-pose would not."""
+    ix = _index(names)
+    pose = np.asarray(positions, dtype=np.float64).copy()
+    pose[:, :2] -= pose[ix["Hips"], :2]
+    fwd = forward_directions(pose[None], names)[0]
+    angle = np.arctan2(fwd[0], -fwd[1])  # rotate fwd onto -Y
+    c, s = np.cos(angle), np.sin(angle)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return pose @ rot.T
+
+
+def build_skeleton_armature(name: str, skeleton, collection=None, heads: np.ndarray | None = None) -> bpy.types.Object:
+    """An armature of the library's canonical skeleton (Blender axes); rest heads from
+    ``heads`` when given (see ``rest_from_positions``), else a T-pose."""
+    rest, parents = canonical_rest(skeleton)
+    heads = rest if heads is None else np.asarray(heads, dtype=np.float64)
+    names = list(skeleton.joint_names)
+    tails = arm.bone_tails(parents, heads)
+    refs = canonical_roll_refs(heads, tails, names)
+    return arm.create_armature(name, names, parents, heads, tails, refs, collection)
+
+
+def _constraint(pb, kind, target, name, **settings):
+    con = pb.constraints.new(kind)
+    con.name = name
+    con.target = target
+    for key, value in settings.items():
+        setattr(con, key, value)
+    return con
+
+
+def _best_twist_axis(obj: bpy.types.Object, bone: str, direction: np.ndarray) -> str:
+    """The bone's local axis (±X or ±Z) closest to ``direction`` at rest."""
+    m = np.array(obj.data.bones[bone].matrix_local)[:3, :3]
+    axes = [m[:, 0], m[:, 2], -m[:, 0], -m[:, 2]]
+    return TWIST_AXES[int(np.argmax([float(np.dot(a, direction)) for a in axes]))]
+
+
+def add_constraints(obj: bpy.types.Object, bone_map: Mapping[str, str], empties: Mapping[str, bpy.types.Object],
+                    poles: Mapping[str, bpy.types.Object], rest_heads: Mapping[str, np.ndarray] | None = None) -> None:
+    """Constrain the armature's mapped bones (canonical joint -> bone name) to follow
+    the joint empties.  ``rest_heads`` (canonical joint -> armature-space rest head)
+    picks each twist constraint's axis on armatures whose rolls we did not choose."""
+    pbones = obj.pose.bones
+    if "Hips" in bone_map:
+        _constraint(pbones[bone_map["Hips"]], 'COPY_LOCATION', empties["Hips"], "LS Hips location")
+    for bone, (child, ref) in TRACKED.items():
+        if bone not in bone_map or child not in empties:
+            continue
+        pb = pbones[bone_map[bone]]
+        _constraint(pb, 'DAMPED_TRACK', empties[child], "LS track", track_axis='TRACK_Y')
+        if ref in empties:
+            axis = 'TRACK_Z'
+            if rest_heads is not None and ref in rest_heads and bone in rest_heads:
+                axis = _best_twist_axis(obj, bone_map[bone], rest_heads[ref] - rest_heads[bone])
+            _constraint(pb, 'LOCKED_TRACK', empties[ref], "LS twist", lock_axis='LOCK_Y', track_axis=axis)
+    for limb, (upper, lower, end, _) in LIMBS.items():
+        if lower not in bone_map or end not in empties or limb not in poles:
+            continue
+        chain = chain_length(obj, bone_map[lower], bone_map.get(upper))
+        _constraint(pbones[bone_map[lower]], 'IK', empties[end], "LS IK", pole_target=poles[limb],
+                    chain_count=chain, use_tail=True, use_stretch=False)
+
+
+def chain_length(obj: bpy.types.Object, lower: str, upper: str | None) -> int:
+    """Bones from ``lower`` up to and including ``upper`` (2 for a plain two-bone limb)."""
+    bone, count = obj.data.bones[lower], 1
+    while upper and bone.parent is not None and bone.name != upper:
+        bone, count = bone.parent, count + 1
+    return count if upper and bone.name == upper else 2
+
+
+def choose_pole_angles(obj: bpy.types.Object, bone_map: Mapping[str, str], empties: Mapping[str, bpy.types.Object]) -> None:
+    """Pick, per IK chain, the pole angle (0, ±90°, 180°) that puts the middle joint
+    closest to its empty on the current frame (it depends on the bones' rolls)."""
+    limbs = [(limb, bone_map[lower], empties[lower]) for limb, (upper, lower, end, _) in LIMBS.items()
+             if lower in bone_map and lower in empties and "LS IK" in obj.pose.bones[bone_map[lower]].constraints]
+    if not limbs:
+        return
+    errors = np.zeros((len(POLE_ANGLES), len(limbs)))
+    for k, angle in enumerate(POLE_ANGLES):
+        for limb, bone, _ in limbs:
+            obj.pose.bones[bone].constraints["LS IK"].pole_angle = angle
+        bpy.context.view_layer.update()
+        for i, (limb, bone, empty) in enumerate(limbs):
+            head = obj.matrix_world @ obj.pose.bones[bone].head
+            errors[k, i] = (head - empty.matrix_world.translation).length
+    for i, (limb, bone, _) in enumerate(limbs):
+        obj.pose.bones[bone].constraints["LS IK"].pole_angle = POLE_ANGLES[int(np.argmin(errors[:, i]))]
+
+
+def create_character(name: str, skeleton, positions_y_up: np.ndarray, frame_start: int = 1,
+                     location=(0.0, 0.0, 0.0), heading: float = 0.0, collection=None,
+                     body: bool = True, template: bpy.types.Object | None = None,
+                     body_template: bpy.types.Mesh | None = None, tune_poles: bool = True) -> Character:
+    """One position-driven character from sampled positions (F, J, 3) in metres, Y up.
+
+    ``template`` (an armature of the same skeleton) and ``body_template`` (its body
+    mesh) are reused as data when given, which makes crowds cheap to build."""
+    collection = collection or bpy.context.scene.collection
+    names = list(skeleton.joint_names)
+    positions = arm.to_z_up(positions_y_up)
+    root = bpy.data.objects.new(name, None)
+    root.empty_display_type = 'PLAIN_AXES'
+    root.empty_display_size = 0.3
+    collection.objects.link(root)
+    root.location = location
+    root.rotation_euler = (0.0, 0.0, heading)
+    root["locostyle_character"] = True
+
+    if template is not None:
+        obj = bpy.data.objects.new(f"{name}_rig", template.data)
+        collection.objects.link(obj)
+        for pb in obj.pose.bones:
+            pb.rotation_mode = 'QUATERNION'
+    else:
+        obj = build_skeleton_armature(f"{name}_rig", skeleton, collection,
+                                      heads=rest_from_positions(positions[0], names))
+    obj.parent = root
+    obj["locostyle_character"] = root.name
+
+    poles = pole_positions(positions, names)
+    labels = names + list(poles)
+    all_points = np.concatenate([positions, np.stack([poles[k] for k in poles], axis=1)], axis=1)
+    created = create_empties(root.name, labels, all_points, root, frame_start, collection)
+    targets = [e.name for e in created]
+    empties = dict(zip(labels, created))
+    for e in created:
+        e["locostyle_target"] = root.name
+    bone_map = {n: n for n in names}
+    add_constraints(obj, bone_map, empties, {k: empties[k] for k in poles})
+    if tune_poles:
+        scene = bpy.context.scene
+        scene.frame_set(frame_start)
+        choose_pole_angles(obj, bone_map, empties)
+    body_name = None
+    if body:
+        from .body_mesh import attach_body
+
+        body_obj = attach_body(obj, collection, mesh=body_template)
+        body_name = body_obj.name
+    root["locostyle_frames"] = int(len(positions))
+    return Character(root.name, obj.name, targets, body_name)
+
+
+def copy_pole_angles(source: bpy.types.Object, dest: bpy.types.Object) -> None:
+    """Give ``dest`` the IK pole angles chosen for ``source`` (same skeleton and rolls)."""
+    for pb in source.pose.bones:
+        ik = pb.constraints.get("LS IK")
+        if ik is not None:
+            dest.pose.bones[pb.name].constraints["LS IK"].pole_angle = ik.pole_angle
+
+
+def remove_drivers(character: Character) -> None:
+    """Delete the character's joint and pole empties and its LS constraints (after a bake)."""
+    obj = bpy.data.objects.get(character.armature)
+    if obj is not None:
+        for pb in obj.pose.bones:
+            for con in [c for c in pb.constraints if c.name.startswith("LS ")]:
+                pb.constraints.remove(con)
+    for name in character.targets:
+        empty = bpy.data.objects.get(name)
+        if empty is not None:
+            action = empty.animation_data.action if empty.animation_data else None
+            bpy.data.objects.remove(empty, do_unlink=True)
+            if action is not None and action.users == 0:
+                bpy.data.actions.remove(action)
+    character.targets = []
+
+
+def drive_armature(target: bpy.types.Object, bone_map: Mapping[str, str], positions_y_up: np.ndarray,
+                   joint_names: Sequence[str], frame_start: int = 1, fit_scale: bool = True,
+                   collection=None) -> Character:
+    """Drive a user's armature with canonical positions (F, 21, 3, metres, Y up)
+    through the same constraints, via ``bone_map`` (canonical joint -> bone name).
+
+    With ``fit_scale`` the motion is scaled to the armature's leg length so the feet
+    reach the floor.  The empties live under a root empty parented to the armature's
+    parent space; returns the Character (armature = the user's object)."""
+    collection = collection or bpy.context.scene.collection
+    names = list(joint_names)
+    positions = arm.to_z_up(positions_y_up)
+    rest = {j: np.array(target.data.bones[b].head_local) for j, b in bone_map.items() if b in target.data.bones}
+    if fit_scale and all(k in rest for k in ("UpperLeg_L", "LowerLeg_L", "Foot_L")):
+        ix = _index(names)
+        theirs = np.linalg.norm(rest["LowerLeg_L"] - rest["UpperLeg_L"]) + np.linalg.norm(rest["Foot_L"] - rest["LowerLeg_L"])
+        first = positions[0]
+        ours = (np.linalg.norm(first[ix["LowerLeg_L"]] - first[ix["UpperLeg_L"]])
+                + np.linalg.norm(first[ix["Foot_L"]] - first[ix["LowerLeg_L"]]))
+        if ours > 1e-9:
+            positions = positions * (theirs / ours)
+    root = bpy.data.objects.new(f"{target.name}_LS_targets", None)
+    collection.objects.link(root)
+    root.matrix_world = target.matrix_world.copy()
+    poles = pole_positions(positions, names)
+    labels = names + list(poles)
+    all_points = np.concatenate([positions, np.stack([poles[k] for k in poles], axis=1)], axis=1)
+    empties = dict(zip(labels, create_empties(root.name, labels, all_points, root, frame_start, collection)))
+    mapped = {j: b for j, b in bone_map.items() if b in target.pose.bones}
+    for pb in target.pose.bones:
+        pb.rotation_mode = 'QUATERNION'
+    add_constraints(target, mapped, empties, {k: empties[k] for k in poles}, rest_heads=rest)
+    bpy.context.scene.frame_set(frame_start)
+    choose_pole_angles(target, mapped, empties)
+    return Character(root.name, target.name, [e.name for e in empties.values()], None)
+
+
+def joint_world_positions(obj: bpy.types.Object, bone_names: Sequence[str]) -> np.ndarray:
+    """(N, 3) world positions of the given pose bones' heads (current evaluation)."""
+    mw = np.array(obj.matrix_world)
+    mats = arm.pose_matrices(obj)
+    index = {b.name: i for i, b in enumerate(obj.pose.bones)}
+    heads = np.array([mats[index[b], :3, 3] for b in bone_names])
+    return heads @ mw[:3, :3].T + mw[:3, 3]
+
+
+def write_positions_as_keys(empty: bpy.types.Object, points: np.ndarray, frame_start: int = 1) -> None:
+    """Replace an empty's location animation with ``points`` (F, 3)."""
+    action = keys.new_action(empty, empty.name)
+    keys.write_curves(action, [("location", i, "Location", points[:, i]) for i in range(3)], frame_start)
