@@ -25,7 +25,9 @@ extern "C" {
  * (ConvAE: {reconstruction}; VAE: {total, reconstruction, kl};
  *  CVAE: {total, reconstruction, kl, style}).  Return non-zero to cancel:
  * training then stops and returns LS_ERR_CANCELLED, keeping the weights of
- * the last completed step. */
+ * the last completed step.  epoch counts from 0; step is the 0-based index of
+ * the step just completed (steps_per_epoch = ceil(n / batch_size)); the
+ * end-of-epoch call passes the epoch's means of the losses. */
 typedef int (*ls_progress_fn)(void *user, int epoch, int step, int steps_per_epoch,
                               const float *losses, int n_losses);
 
@@ -63,7 +65,11 @@ void ls_convae_free(ls_convae *m);
 const ls_convae_config *ls_convae_get_config(const ls_convae *m);
 
 /* Train on n windows x[n, window, channels].  history (may be NULL) receives
- * the mean reconstruction loss of each epoch: epochs floats. */
+ * the mean reconstruction loss of each epoch: epochs floats (NaN for epochs
+ * not completed).  Each call starts a fresh Adam optimiser from the current
+ * weights.  Errors: LS_ERR_VALUE (bad shape/config, non-finite data),
+ * LS_ERR_NOMEM, LS_ERR_CANCELLED, LS_ERR_NUMERIC (non-finite loss: training
+ * stops, the weights of the last good step are kept). */
 int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *tc,
                     ls_progress_fn progress, void *user, float *history, ls_error *err);
 /* y[n, window/2, filters] = encoder(x) (no dropout). */
@@ -112,11 +118,16 @@ int ls_vae_copy_params(ls_vae *dst, const ls_vae *src, ls_error *err);
 
 /* Train on x[n, input_dim].  style == NULL trains the plain VAE; otherwise the
  * CVAE.  history (may be NULL) receives per-epoch means of the losses:
- * epochs x 4 floats {total, reconstruction, kl, style}. */
+ * epochs x 4 floats {total, reconstruction, kl, style} (style 0 for the plain
+ * VAE; NaN for epochs not completed).  The style term is averaged over the
+ * batch's posterior samples and the prior samples together.  Each call starts
+ * a fresh Adam optimiser from the current weights; return codes as for
+ * ls_convae_train. */
 int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
                  const ls_train_config *tc, ls_progress_fn progress, void *user,
                  float *history, ls_error *err);
 
+/* mu, logvar [n, latent]; logvar may be NULL. */
 int ls_vae_encode(const ls_vae *m, const float *x, int n, float *mu, float *logvar,
                   int threads, ls_error *err);
 int ls_vae_decode(const ls_vae *m, const float *z, int n, float *x, int threads, ls_error *err);

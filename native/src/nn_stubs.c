@@ -8,7 +8,6 @@
 
 #define NOT_IMPL return ls_error_set(err, LS_ERR_VALUE, "%s: not implemented yet", __func__)
 
-void ls_train_config_default(ls_train_config *tc) { (void)tc; }
 void ls_convae_config_default(ls_convae_config *cfg) { (void)cfg; }
 int ls_convae_create(ls_convae **out, const ls_convae_config *cfg, uint64_t seed, ls_error *err) { (void)out; (void)cfg; (void)seed; NOT_IMPL; }
 void ls_convae_free(ls_convae *m) { (void)m; }
@@ -18,15 +17,3 @@ int ls_convae_encode(const ls_convae *m, const float *x, int n, float *y, int th
 int ls_convae_decode(const ls_convae *m, const float *y, int n, float *x, int threads, ls_error *err) { (void)m; (void)x; (void)n; (void)y; (void)threads; NOT_IMPL; }
 size_t ls_convae_num_params(const ls_convae *m) { (void)m; return 0; }
 float *ls_convae_params(ls_convae *m) { (void)m; return NULL; }
-void ls_vae_config_default(ls_vae_config *cfg) { (void)cfg; }
-int ls_vae_create(ls_vae **out, const ls_vae_config *cfg, uint64_t seed, ls_error *err) { (void)out; (void)cfg; (void)seed; NOT_IMPL; }
-void ls_vae_free(ls_vae *m) { (void)m; }
-const ls_vae_config *ls_vae_get_config(const ls_vae *m) { (void)m; return NULL; }
-int ls_vae_copy_params(ls_vae *dst, const ls_vae *src, ls_error *err) { (void)dst; (void)src; NOT_IMPL; }
-int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style, const ls_train_config *tc, ls_progress_fn progress, void *user, float *history, ls_error *err) { (void)m; (void)x; (void)n; (void)style; (void)tc; (void)progress; (void)user; (void)history; NOT_IMPL; }
-int ls_vae_encode(const ls_vae *m, const float *x, int n, float *mu, float *logvar, int threads, ls_error *err) { (void)m; (void)x; (void)n; (void)mu; (void)logvar; (void)threads; NOT_IMPL; }
-int ls_vae_decode(const ls_vae *m, const float *z, int n, float *x, int threads, ls_error *err) { (void)m; (void)z; (void)n; (void)x; (void)threads; NOT_IMPL; }
-int ls_vae_sample(const ls_vae *m, int n, uint64_t seed, float *x, int threads, ls_error *err) { (void)m; (void)n; (void)seed; (void)x; (void)threads; NOT_IMPL; }
-size_t ls_vae_num_params(const ls_vae *m) { (void)m; return 0; }
-float *ls_vae_params(ls_vae *m) { (void)m; return NULL; }
-int ls_gram_mean(const float *y, int n, int time, int channels, float *gram, ls_error *err) { (void)y; (void)n; (void)time; (void)channels; (void)gram; NOT_IMPL; }

@@ -1,0 +1,647 @@
+/* nn_vae.c - the VAE over flattened feature maps and its style-conditioned
+ * form (CVAE = the same training with an ls_style_target).
+ *
+ * Network (sizes from ls_vae_config):
+ *   encoder  x[D] -> tanh(hidden[0]) -> ... -> tanh(hidden[n-1]) -> mu[L], logvar[L]
+ *   z = mu + exp(logvar / 2) * eps,  eps ~ N(0, I)
+ *   decoder  z[L] -> tanh(hidden[n-1]) -> ... -> tanh(hidden[0]) -> linear x[D]
+ * Loss per batch of B:  0.5 * sum (x' - x)^2 / B  +  KL / B
+ *   (+ CVAE: alpha * mean over the B posterior and P prior samples of
+ *    || Gram(x' as [time, channels]) - target ||_F^2).
+ *
+ * Speed (this is the hot path of the project):
+ *  - the first encoder layer's input gradient is never computed;
+ *  - Adam is fused into the backward pass: each layer's weight gradient is
+ *    computed one cache-sized block at a time into a small workspace and
+ *    that block of weights is updated at once, so the 2 x 7680 x 512 weight
+ *    gradients never travel to memory (only when grad_clip > 0, which needs
+ *    the global norm first, is the whole gradient stored);
+ *  - the style loss works from y T (one GEMM over the whole batch) and the
+ *    small time x time matrices y y^T (ssyrk), see ls_gram_loss. */
+#include "ls_nn.h"
+#include "nn_layers.h"
+#include "nn_train.h"
+
+#include <cblas.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define MAX_LAYERS (2 * LS_VAE_MAX_HIDDEN + 3)
+#define CHUNK 256 /* rows per forward chunk in encode/decode/sample */
+#define BLOCK_FLOATS 65536 /* weight-gradient block of the fused update (256 KB) */
+
+typedef struct vae_layer {
+    int in, out;
+    size_t w, b; /* offsets into the parameter buffer */
+} vae_layer;
+
+struct ls_vae {
+    ls_vae_config cfg;
+    int n_layers;
+    /* layer indices: encoder 0..n-1, mu n, logvar n+1, decoder n+2..2n+1, output 2n+2 */
+    vae_layer layer[MAX_LAYERS];
+    size_t n_params;
+    float *params, *grads, *adam_m, *adam_v;
+};
+
+/* ---- creation ------------------------------------------------------------ */
+
+void ls_vae_config_default(ls_vae_config *cfg)
+{
+    if (!cfg) return;
+    memset(cfg, 0, sizeof *cfg);
+    cfg->input_dim = 7680;
+    cfg->n_hidden = 3;
+    cfg->hidden[0] = 512;
+    cfg->hidden[1] = 256;
+    cfg->hidden[2] = 128;
+    cfg->latent = 32;
+}
+
+static int check_config(const ls_vae_config *c, ls_error *err)
+{
+    if (!c) return ls_error_set(err, LS_ERR_VALUE, "ls_vae_create: config is NULL");
+    if (c->input_dim < 1 || c->input_dim > (1 << 24))
+        return ls_error_set(err, LS_ERR_VALUE, "ls_vae_create: input_dim must be in 1..%d, got %d",
+                            1 << 24, c->input_dim);
+    if (c->n_hidden < 1 || c->n_hidden > LS_VAE_MAX_HIDDEN)
+        return ls_error_set(err, LS_ERR_VALUE, "ls_vae_create: n_hidden must be in 1..%d, got %d",
+                            LS_VAE_MAX_HIDDEN, c->n_hidden);
+    for (int i = 0; i < c->n_hidden; i++)
+        if (c->hidden[i] < 1 || c->hidden[i] > (1 << 16))
+            return ls_error_set(err, LS_ERR_VALUE,
+                                "ls_vae_create: hidden[%d] must be in 1..%d, got %d", i, 1 << 16,
+                                c->hidden[i]);
+    if (c->latent < 1 || c->latent > (1 << 16))
+        return ls_error_set(err, LS_ERR_VALUE, "ls_vae_create: latent must be in 1..%d, got %d",
+                            1 << 16, c->latent);
+    return LS_OK;
+}
+
+static void build_layers(ls_vae *m)
+{
+    const ls_vae_config *c = &m->cfg;
+    int n = c->n_hidden, k = 0;
+    size_t off = 0;
+    int prev = c->input_dim;
+    for (int i = 0; i < n; i++) {
+        m->layer[k++] = (vae_layer){prev, c->hidden[i], 0, 0};
+        prev = c->hidden[i];
+    }
+    m->layer[k++] = (vae_layer){prev, c->latent, 0, 0};
+    m->layer[k++] = (vae_layer){prev, c->latent, 0, 0};
+    prev = c->latent;
+    for (int i = n - 1; i >= 0; i--) {
+        m->layer[k++] = (vae_layer){prev, c->hidden[i], 0, 0};
+        prev = c->hidden[i];
+    }
+    m->layer[k++] = (vae_layer){prev, c->input_dim, 0, 0};
+    m->n_layers = k;
+    for (int i = 0; i < k; i++) {
+        m->layer[i].w = off;
+        off += (size_t)m->layer[i].in * m->layer[i].out;
+        m->layer[i].b = off;
+        off += (size_t)m->layer[i].out;
+    }
+    m->n_params = off;
+}
+
+int ls_vae_create(ls_vae **out, const ls_vae_config *cfg, uint64_t seed, ls_error *err)
+{
+    if (!out) return ls_error_set(err, LS_ERR_VALUE, "ls_vae_create: out is NULL");
+    *out = NULL;
+    int rc = check_config(cfg, err);
+    if (rc) return rc;
+    ls_vae *m = calloc(1, sizeof *m);
+    if (!m) return ls_error_set(err, LS_ERR_NOMEM, "ls_vae_create: out of memory");
+    m->cfg = *cfg;
+    for (int i = cfg->n_hidden; i < LS_VAE_MAX_HIDDEN; i++) m->cfg.hidden[i] = 0;
+    build_layers(m);
+    m->params = calloc(m->n_params, sizeof(float));
+    m->grads = calloc(m->n_params, sizeof(float));
+    m->adam_m = calloc(m->n_params, sizeof(float));
+    m->adam_v = calloc(m->n_params, sizeof(float));
+    if (!m->params || !m->grads || !m->adam_m || !m->adam_v) {
+        size_t np = m->n_params;
+        ls_vae_free(m);
+        return ls_error_set(err, LS_ERR_NOMEM, "ls_vae_create: cannot allocate %zu parameters",
+                            np);
+    }
+    ls_rng r;
+    ls_rng_seed(&r, seed);
+    for (int i = 0; i < m->n_layers; i++) {
+        vae_layer *l = &m->layer[i];
+        ls_xavier_init(m->params + l->w, l->out, l->in, l->in, l->out, &r);
+    }
+    *out = m;
+    return LS_OK;
+}
+
+void ls_vae_free(ls_vae *m)
+{
+    if (!m) return;
+    free(m->params);
+    free(m->grads);
+    free(m->adam_m);
+    free(m->adam_v);
+    free(m);
+}
+
+const ls_vae_config *ls_vae_get_config(const ls_vae *m) { return m ? &m->cfg : NULL; }
+size_t ls_vae_num_params(const ls_vae *m) { return m ? m->n_params : 0; }
+float *ls_vae_params(ls_vae *m) { return m ? m->params : NULL; }
+
+static int same_config(const ls_vae_config *a, const ls_vae_config *b)
+{
+    if (a->input_dim != b->input_dim || a->n_hidden != b->n_hidden || a->latent != b->latent)
+        return 0;
+    for (int i = 0; i < a->n_hidden; i++)
+        if (a->hidden[i] != b->hidden[i]) return 0;
+    return 1;
+}
+
+int ls_vae_copy_params(ls_vae *dst, const ls_vae *src, ls_error *err)
+{
+    if (!dst || !src) return ls_error_set(err, LS_ERR_VALUE, "ls_vae_copy_params: NULL model");
+    if (!same_config(&dst->cfg, &src->cfg))
+        return ls_error_set(err, LS_ERR_VALUE,
+                            "ls_vae_copy_params: the models' configurations differ");
+    if (dst != src) memcpy(dst->params, src->params, sizeof(float) * dst->n_params);
+    return LS_OK;
+}
+
+/* ---- forward helpers ------------------------------------------------------- */
+
+static void tanh_inplace(float *x, size_t n)
+{
+    for (size_t i = 0; i < n; i++) x[i] = tanhf(x[i]);
+}
+
+static void layer_forward(const ls_vae *m, int li, float *y, const float *x, int rows)
+{
+    const vae_layer *l = &m->layer[li];
+    ls_dense_forward(y, x, m->params + l->w, m->params + l->b, rows, l->in, l->out);
+}
+
+/* Decoder forward on rows latents z; act[j] receive the hidden activations
+ * and out the output. */
+static void decoder_forward(const ls_vae *m, const float *z, int rows, float **act, float *out)
+{
+    int n = m->cfg.n_hidden;
+    const float *x = z;
+    for (int j = 0; j < n; j++) {
+        int li = n + 2 + j;
+        layer_forward(m, li, act[j], x, rows);
+        tanh_inplace(act[j], (size_t)rows * m->layer[li].out);
+        x = act[j];
+    }
+    layer_forward(m, 2 * n + 2, out, x, rows);
+}
+
+static void encoder_forward(const ls_vae *m, const float *x, int rows, float **act, float *mu,
+                            float *logvar)
+{
+    int n = m->cfg.n_hidden;
+    for (int i = 0; i < n; i++) {
+        layer_forward(m, i, act[i], x, rows);
+        tanh_inplace(act[i], (size_t)rows * m->layer[i].out);
+        x = act[i];
+    }
+    layer_forward(m, n, mu, x, rows);
+    if (logvar) layer_forward(m, n + 1, logvar, x, rows);
+}
+
+/* ---- inference --------------------------------------------------------------- */
+
+static int max_width(const ls_vae *m)
+{
+    int w = m->cfg.latent;
+    for (int i = 0; i < m->cfg.n_hidden; i++)
+        if (m->cfg.hidden[i] > w) w = m->cfg.hidden[i];
+    return w;
+}
+
+static int check_io(const void *m, const void *a, const void *b, int n, int threads,
+                    const char *who, ls_error *err)
+{
+    if (!m) return ls_error_set(err, LS_ERR_VALUE, "%s: model is NULL", who);
+    if (n < 0) return ls_error_set(err, LS_ERR_VALUE, "%s: n must be >= 0, got %d", who, n);
+    if (n > 0 && (!a || !b)) return ls_error_set(err, LS_ERR_VALUE, "%s: NULL array", who);
+    if (threads < 1 || threads > 256)
+        return ls_error_set(err, LS_ERR_VALUE, "%s: threads must be in 1..256, got %d", who,
+                            threads);
+    return LS_OK;
+}
+
+int ls_vae_encode(const ls_vae *m, const float *x, int n, float *mu, float *logvar, int threads,
+                  ls_error *err)
+{
+    int rc = check_io(m, x, mu, n, threads, "ls_vae_encode", err);
+    if (rc) return rc;
+    ls_set_threads(threads);
+    int n_h = m->cfg.n_hidden, L = m->cfg.latent, D = m->cfg.input_dim;
+    float *buf = malloc(sizeof(float) * (size_t)CHUNK * m->cfg.n_hidden * max_width(m));
+    if (!buf) return ls_error_set(err, LS_ERR_NOMEM, "ls_vae_encode: out of memory");
+    float *act[LS_VAE_MAX_HIDDEN];
+    for (int i = 0; i < n_h; i++) act[i] = buf + (size_t)i * CHUNK * max_width(m);
+    for (int r0 = 0; r0 < n; r0 += CHUNK) {
+        int rows = n - r0 < CHUNK ? n - r0 : CHUNK;
+        encoder_forward(m, x + (size_t)r0 * D, rows, act, mu + (size_t)r0 * L,
+                        logvar ? logvar + (size_t)r0 * L : NULL);
+    }
+    free(buf);
+    return LS_OK;
+}
+
+/* Decode n latents; when seed_rng is given, the latents are drawn from it
+ * chunk by chunk instead of read from z. */
+static int decode_rows(const ls_vae *m, const float *z, ls_rng *seed_rng, int n, float *x,
+                       const char *who, ls_error *err)
+{
+    int n_h = m->cfg.n_hidden, L = m->cfg.latent, D = m->cfg.input_dim, W = max_width(m);
+    float *buf = malloc(sizeof(float) * ((size_t)CHUNK * n_h * W + (size_t)CHUNK * L));
+    if (!buf) return ls_error_set(err, LS_ERR_NOMEM, "%s: out of memory", who);
+    float *act[LS_VAE_MAX_HIDDEN];
+    for (int i = 0; i < n_h; i++) act[i] = buf + (size_t)i * CHUNK * W;
+    float *zb = buf + (size_t)CHUNK * n_h * W;
+    for (int r0 = 0; r0 < n; r0 += CHUNK) {
+        int rows = n - r0 < CHUNK ? n - r0 : CHUNK;
+        const float *zr = z ? z + (size_t)r0 * L : zb;
+        if (seed_rng) ls_rng_normal_fill(seed_rng, zb, (size_t)rows * L);
+        decoder_forward(m, zr, rows, act, x + (size_t)r0 * D);
+    }
+    free(buf);
+    return LS_OK;
+}
+
+int ls_vae_decode(const ls_vae *m, const float *z, int n, float *x, int threads, ls_error *err)
+{
+    int rc = check_io(m, z, x, n, threads, "ls_vae_decode", err);
+    if (rc) return rc;
+    ls_set_threads(threads);
+    return decode_rows(m, z, NULL, n, x, "ls_vae_decode", err);
+}
+
+int ls_vae_sample(const ls_vae *m, int n, uint64_t seed, float *x, int threads, ls_error *err)
+{
+    int rc = check_io(m, x, x, n, threads, "ls_vae_sample", err);
+    if (rc) return rc;
+    ls_set_threads(threads);
+    ls_rng r;
+    ls_rng_seed(&r, seed);
+    return decode_rows(m, NULL, &r, n, x, "ls_vae_sample", err);
+}
+
+/* ---- training ---------------------------------------------------------------- */
+
+typedef struct vae_work {
+    int B, R; /* batch rows, rows through the decoder (B + prior samples) */
+    float *xb;
+    float *enc[LS_VAE_MAX_HIDDEN], *mu, *lv, *eps, *z;
+    float *dec[LS_VAE_MAX_HIDDEN], *out;
+    float *g_out, *g_dec[LS_VAE_MAX_HIDDEN], *g_z, *g_mu, *g_lv, *g_enc[LS_VAE_MAX_HIDDEN];
+    float *gram_ws, *block;
+    int *order;
+    float *mem;
+} vae_work;
+
+static int work_alloc(vae_work *w, const ls_vae *m, int B, int P, int n, int style_time,
+                      int style_ch)
+{
+    const ls_vae_config *c = &m->cfg;
+    int n_h = c->n_hidden, L = c->latent, D = c->input_dim, R = B + P;
+    size_t bias_room = (size_t)(D > max_width(m) ? D : max_width(m));
+    size_t total = (size_t)B * D + 4 * (size_t)R * L + 2 * (size_t)R * D + BLOCK_FLOATS +
+                   bias_room + 3 * (size_t)B * L;
+    for (int i = 0; i < n_h; i++) total += 2 * (size_t)B * c->hidden[i] + 2 * (size_t)R * c->hidden[i];
+    size_t gws = style_time > 0 ? ls_gram_loss_ws(R, style_time, style_ch) : 0;
+    total += gws;
+    memset(w, 0, sizeof *w);
+    w->B = B;
+    w->R = R;
+    w->mem = malloc(sizeof(float) * total);
+    w->order = malloc(sizeof(int) * (size_t)n);
+    if (!w->mem || !w->order) {
+        free(w->mem);
+        free(w->order);
+        return LS_ERR_NOMEM;
+    }
+    float *p = w->mem;
+#define TAKE(ptr, count) (ptr = p, p += (count))
+    TAKE(w->xb, (size_t)B * D);
+    TAKE(w->mu, (size_t)B * L);
+    TAKE(w->lv, (size_t)B * L);
+    TAKE(w->eps, (size_t)R * L);
+    TAKE(w->z, (size_t)R * L);
+    TAKE(w->g_z, (size_t)R * L);
+    TAKE(w->g_mu, (size_t)R * L);
+    TAKE(w->g_lv, (size_t)B * L);
+    TAKE(w->out, (size_t)R * D);
+    TAKE(w->g_out, (size_t)R * D);
+    for (int i = 0; i < n_h; i++) {
+        TAKE(w->enc[i], (size_t)B * c->hidden[i]);
+        TAKE(w->g_enc[i], (size_t)B * c->hidden[i]);
+        /* decoder layer j has width hidden[n_h - 1 - j] */
+        TAKE(w->dec[i], (size_t)R * c->hidden[n_h - 1 - i]);
+        TAKE(w->g_dec[i], (size_t)R * c->hidden[n_h - 1 - i]);
+    }
+    TAKE(w->block, BLOCK_FLOATS + bias_room);
+    if (gws) TAKE(w->gram_ws, gws);
+#undef TAKE
+    return LS_OK;
+}
+
+static void work_free(vae_work *w)
+{
+    free(w->mem);
+    free(w->order);
+}
+
+/* How a layer's parameter gradient is consumed. */
+typedef struct grad_sink {
+    int fused;            /* 1: Adam per block now; 0: store in m->grads */
+    ls_adam_step step;    /* for fused */
+} grad_sink;
+
+/* Backward through dense layer li: dy [rows, out] (pre-activation gradient),
+ * x [rows, in] the layer input.  dx [dx_rows, in] = (or += when dx_acc)
+ * dy[:dx_rows] w (before this step's update), when dx != NULL.  Then the
+ * weight and bias gradients go to the sink. */
+static void layer_backward(ls_vae *m, int li, const float *dy, const float *x, int rows,
+                           float *dx, int dx_rows, int dx_acc, float *block,
+                           const grad_sink *sink)
+{
+    const vae_layer *l = &m->layer[li];
+    int in = l->in, out = l->out;
+    float *W = m->params + l->w, *b = m->params + l->b;
+    if (dx)
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, dx_rows, in, out, 1.0f, dy, out, W,
+                    in, dx_acc ? 1.0f : 0.0f, dx, in);
+    /* bias gradient */
+    float *gb = sink->fused ? block + BLOCK_FLOATS : m->grads + l->b;
+    memset(gb, 0, sizeof(float) * out);
+    for (int r = 0; r < rows; r++) {
+        const float *d = dy + (size_t)r * out;
+        for (int j = 0; j < out; j++) gb[j] += d[j];
+    }
+    if (!sink->fused) {
+        cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, out, in, rows, 1.0f, dy, out, x, in,
+                    0.0f, m->grads + l->w, in);
+        return;
+    }
+    ls_adam_step bs = sink->step;
+    bs.l1 = 0.0f; /* no penalty on biases */
+    ls_adam_update(b, gb, m->adam_m + l->b, m->adam_v + l->b, (size_t)out, &bs);
+    if (out >= in || out * 8 > BLOCK_FLOATS) {
+        /* row blocks of W: contiguous */
+        int rb = BLOCK_FLOATS / in;
+        if (rb < 1) rb = 1;
+        for (int r0 = 0; r0 < out; r0 += rb) {
+            int nr = out - r0 < rb ? out - r0 : rb;
+            if ((size_t)nr * in > BLOCK_FLOATS) nr = 1; /* only when in > BLOCK_FLOATS */
+            if ((size_t)in > BLOCK_FLOATS) {
+                /* a single row larger than the block: update column chunks */
+                for (int c0 = 0; c0 < in; c0 += BLOCK_FLOATS) {
+                    int nc = in - c0 < BLOCK_FLOATS ? in - c0 : BLOCK_FLOATS;
+                    cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, 1, nc, rows, 1.0f,
+                                dy + r0, out, x + c0, in, 0.0f, block, nc);
+                    size_t o = l->w + (size_t)r0 * in + c0;
+                    ls_adam_update(m->params + o, block, m->adam_m + o, m->adam_v + o,
+                                   (size_t)nc, &sink->step);
+                }
+                continue;
+            }
+            cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, nr, in, rows, 1.0f, dy + r0, out,
+                        x, in, 0.0f, block, in);
+            size_t o = l->w + (size_t)r0 * in;
+            ls_adam_update(m->params + o, block, m->adam_m + o, m->adam_v + o, (size_t)nr * in,
+                           &sink->step);
+        }
+    } else {
+        /* column blocks of a wide W (the first encoder layer) */
+        int cb = BLOCK_FLOATS / out;
+        for (int c0 = 0; c0 < in; c0 += cb) {
+            int nc = in - c0 < cb ? in - c0 : cb;
+            cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, out, nc, rows, 1.0f, dy, out,
+                        x + c0, in, 0.0f, block, nc);
+            size_t o = l->w + c0;
+            ls_adam_update_2d(m->params + o, block, m->adam_m + o, m->adam_v + o, out, nc, in, nc,
+                              &sink->step);
+        }
+    }
+}
+
+static void tanh_grad_inplace(float *g, const float *y, size_t n)
+{
+    for (size_t i = 0; i < n; i++) g[i] *= 1.0f - y[i] * y[i];
+}
+
+typedef struct step_losses {
+    double total, rec, kl, style;
+} step_losses;
+
+/* Forward and loss of one batch (w->xb filled, B rows; eps drawn from r).
+ * Fills the gradient of the loss w.r.t. the output in w->g_out. */
+static step_losses batch_forward(ls_vae *m, vae_work *w, int B, int P,
+                                 const ls_style_target *style, ls_rng *r)
+{
+    const ls_vae_config *c = &m->cfg;
+    int L = c->latent, D = c->input_dim, R = B + P;
+    step_losses s = {0, 0, 0, 0};
+    encoder_forward(m, w->xb, B, w->enc, w->mu, w->lv);
+    ls_rng_normal_fill(r, w->eps, (size_t)R * L);
+    for (size_t i = 0; i < (size_t)B * L; i++)
+        w->z[i] = w->mu[i] + expf(0.5f * w->lv[i]) * w->eps[i];
+    memcpy(w->z + (size_t)B * L, w->eps + (size_t)B * L, sizeof(float) * (size_t)P * L);
+    decoder_forward(m, w->z, R, w->dec, w->out);
+    memset(w->g_out, 0, sizeof(float) * (size_t)R * D);
+    s.rec = ls_mse_loss(w->g_out, w->out, w->xb, B, (size_t)D, 1.0f);
+    memset(w->g_mu, 0, sizeof(float) * (size_t)B * L);
+    memset(w->g_lv, 0, sizeof(float) * (size_t)B * L);
+    s.kl = ls_kl_loss(w->g_mu, w->g_lv, w->mu, w->lv, B, L, 1.0f);
+    if (style)
+        s.style = ls_gram_loss(w->g_out, w->out, style->gram, style->alpha, R, style->time,
+                               style->channels, w->gram_ws);
+    s.total = s.rec + s.kl + s.style;
+    return s;
+}
+
+/* Backward of the batch whose forward ran last; parameter gradients go to
+ * the sink (fused Adam or m->grads). */
+static void batch_backward(ls_vae *m, vae_work *w, int B, int P, const grad_sink *sink)
+{
+    const ls_vae_config *c = &m->cfg;
+    int n = c->n_hidden, L = c->latent, R = B + P;
+    /* decoder, from the output down */
+    const float *dy = w->g_out;
+    for (int j = n; j >= 0; j--) {
+        int li = n + 2 + j;
+        const float *x = j == 0 ? w->z : w->dec[j - 1];
+        float *dx = j == 0 ? w->g_z : w->g_dec[j - 1];
+        int dx_rows = j == 0 ? B : R;
+        layer_backward(m, li, dy, x, R, dx, dx_rows, 0, w->block, sink);
+        if (j > 0) tanh_grad_inplace(dx, w->dec[j - 1], (size_t)R * m->layer[li].in);
+        dy = dx;
+    }
+    /* reparameterisation: z = mu + exp(lv/2) eps */
+    for (size_t i = 0; i < (size_t)B * L; i++) {
+        float gz = w->g_z[i];
+        w->g_mu[i] += gz;
+        w->g_lv[i] += gz * w->eps[i] * 0.5f * expf(0.5f * w->lv[i]);
+    }
+    /* heads */
+    float *gh = w->g_enc[n - 1];
+    layer_backward(m, n, w->g_mu, w->enc[n - 1], B, gh, B, 0, w->block, sink);
+    layer_backward(m, n + 1, w->g_lv, w->enc[n - 1], B, gh, B, 1, w->block, sink);
+    tanh_grad_inplace(gh, w->enc[n - 1], (size_t)B * c->hidden[n - 1]);
+    for (int i = n - 1; i >= 0; i--) {
+        const float *x = i == 0 ? w->xb : w->enc[i - 1];
+        float *dx = i == 0 ? NULL : w->g_enc[i - 1];
+        layer_backward(m, i, w->g_enc[i], x, B, dx, B, 0, w->block, sink);
+        if (dx) tanh_grad_inplace(dx, w->enc[i - 1], (size_t)B * c->hidden[i - 1]);
+    }
+}
+
+static int check_style(const ls_vae *m, const ls_style_target *s, ls_error *err)
+{
+    if (!s) return LS_OK;
+    if (!s->gram) return ls_error_set(err, LS_ERR_VALUE, "ls_vae_train: style->gram is NULL");
+    if (s->time < 1 || s->channels < 1 || (long)s->time * s->channels != m->cfg.input_dim)
+        return ls_error_set(err, LS_ERR_VALUE,
+                            "ls_vae_train: style time x channels = %d x %d must equal input_dim %d",
+                            s->time, s->channels, m->cfg.input_dim);
+    if (!(s->alpha >= 0.0f) || !isfinite(s->alpha))
+        return ls_error_set(err, LS_ERR_VALUE, "ls_vae_train: style->alpha must be >= 0, got %g",
+                            (double)s->alpha);
+    if (s->prior_samples < 0 || s->prior_samples > (1 << 16))
+        return ls_error_set(err, LS_ERR_VALUE,
+                            "ls_vae_train: style->prior_samples must be in 0..65536, got %d",
+                            s->prior_samples);
+    long bad = ls_first_nonfinite(s->gram, (size_t)s->channels * s->channels);
+    if (bad >= 0)
+        return ls_error_set(err, LS_ERR_VALUE, "ls_vae_train: style->gram[%ld, %ld] is not finite",
+                            bad / s->channels, bad % s->channels);
+    return LS_OK;
+}
+
+int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
+                 const ls_train_config *tc, ls_progress_fn progress, void *user, float *history,
+                 ls_error *err)
+{
+    if (!m) return ls_error_set(err, LS_ERR_VALUE, "ls_vae_train: model is NULL");
+    int rc = ls_train_config_check(tc, "ls_vae_train", err);
+    if (rc) return rc;
+    if (n < 1 || !x)
+        return ls_error_set(err, LS_ERR_VALUE, "ls_vae_train: need n >= 1 rows of data, got %d", n);
+    if ((rc = check_style(m, style, err))) return rc;
+    int D = m->cfg.input_dim;
+    long bad = ls_first_nonfinite(x, (size_t)n * D);
+    if (bad >= 0)
+        return ls_error_set(err, LS_ERR_VALUE, "ls_vae_train: x[%ld, %ld] is not finite", bad / D,
+                            bad % D);
+    int B = tc->batch_size < n ? tc->batch_size : n;
+    int P = style ? style->prior_samples : 0;
+    if (history)
+        for (int i = 0; i < 4 * tc->epochs; i++) history[i] = NAN;
+    vae_work w;
+    if (work_alloc(&w, m, B, P, n, style ? style->time : 0, style ? style->channels : 0))
+        return ls_error_set(err, LS_ERR_NOMEM, "ls_vae_train: cannot allocate working buffers");
+    ls_set_threads(tc->threads);
+    /* a fresh optimiser per call */
+    memset(m->adam_m, 0, sizeof(float) * m->n_params);
+    memset(m->adam_v, 0, sizeof(float) * m->n_params);
+    ls_adam opt = {tc->learning_rate, tc->beta1, tc->beta2, tc->eps, 0};
+    ls_rng r;
+    ls_rng_seed(&r, tc->seed);
+    for (int i = 0; i < n; i++) w.order[i] = i;
+    int steps = (n + B - 1) / B, n_losses = style ? 4 : 3;
+    long t = 0;
+    rc = LS_OK;
+    for (int e = 0; e < tc->epochs && rc == LS_OK; e++) {
+        ls_rng_shuffle(&r, w.order, n);
+        double sum[4] = {0, 0, 0, 0};
+        for (int s = 0; s < steps; s++) {
+            int r0 = s * B, bsz = n - r0 < B ? n - r0 : B;
+            ls_gather_rows(w.xb, x, w.order + r0, bsz, (size_t)D);
+            step_losses sl = batch_forward(m, &w, bsz, P, style, &r);
+            if (!isfinite(sl.total)) {
+                rc = ls_error_set(err, LS_ERR_NUMERIC,
+                                  "ls_vae_train: epoch %d step %d: loss is not finite "
+                                  "(reconstruction %g, kl %g, style %g); the weights of the last "
+                                  "good step are kept",
+                                  e, s, sl.rec, sl.kl, sl.style);
+                break;
+            }
+            t++;
+            grad_sink sink;
+            sink.fused = !(tc->grad_clip > 0.0f);
+            sink.step = ls_adam_coeffs(&opt, t, 1.0f, 0.0f);
+            batch_backward(m, &w, bsz, P, &sink);
+            if (!sink.fused) {
+                float gs = ls_clip_scale(ls_sumsq(m->grads, m->n_params), tc->grad_clip);
+                ls_adam_step st = ls_adam_coeffs(&opt, t, gs, 0.0f);
+                ls_adam_update(m->params, m->grads, m->adam_m, m->adam_v, m->n_params, &st);
+            }
+            float lv[4] = {(float)sl.total, (float)sl.rec, (float)sl.kl, (float)sl.style};
+            sum[0] += sl.total * bsz;
+            sum[1] += sl.rec * bsz;
+            sum[2] += sl.kl * bsz;
+            sum[3] += sl.style * bsz;
+            if (progress && progress(user, e, s, steps, lv, n_losses)) {
+                rc = ls_error_set(err, LS_ERR_CANCELLED,
+                                  "ls_vae_train: cancelled at epoch %d step %d", e, s);
+                break;
+            }
+        }
+        if (rc != LS_OK) break;
+        float mean[4];
+        for (int k = 0; k < 4; k++) mean[k] = (float)(sum[k] / n);
+        if (history) memcpy(history + 4 * e, mean, sizeof mean);
+        if (progress && progress(user, e, steps, steps, mean, n_losses))
+            rc = ls_error_set(err, LS_ERR_CANCELLED, "ls_vae_train: cancelled after epoch %d", e);
+    }
+    work_free(&w);
+    return rc;
+}
+
+/* ---- internal entry for tests: loss and full gradient of one batch ---------- */
+
+/* Loss of the batch x[B, D] with fixed noise (eps [B+P, L] given) and its
+ * gradient w.r.t. all parameters into grads (overwritten).  Used by the
+ * gradient checks of test_models.c. */
+double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
+                        const ls_style_target *style, float *grads);
+double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
+                        const ls_style_target *style, float *grads)
+{
+    int P = style ? style->prior_samples : 0, L = m->cfg.latent, D = m->cfg.input_dim;
+    vae_work w;
+    if (work_alloc(&w, m, B, P, B, style ? style->time : 0, style ? style->channels : 0))
+        return NAN;
+    memcpy(w.xb, x, sizeof(float) * (size_t)B * D);
+    /* batch_forward draws eps from the generator; replay the given noise by
+     * running it with a generator and then overwriting: simpler to inline */
+    encoder_forward(m, w.xb, B, w.enc, w.mu, w.lv);
+    memcpy(w.eps, eps, sizeof(float) * (size_t)(B + P) * L);
+    for (size_t i = 0; i < (size_t)B * L; i++)
+        w.z[i] = w.mu[i] + expf(0.5f * w.lv[i]) * w.eps[i];
+    memcpy(w.z + (size_t)B * L, w.eps + (size_t)B * L, sizeof(float) * (size_t)P * L);
+    decoder_forward(m, w.z, B + P, w.dec, w.out);
+    memset(w.g_out, 0, sizeof(float) * (size_t)(B + P) * D);
+    double loss = ls_mse_loss(w.g_out, w.out, w.xb, B, (size_t)D, 1.0f);
+    memset(w.g_mu, 0, sizeof(float) * (size_t)B * L);
+    memset(w.g_lv, 0, sizeof(float) * (size_t)B * L);
+    loss += ls_kl_loss(w.g_mu, w.g_lv, w.mu, w.lv, B, L, 1.0f);
+    if (style)
+        loss += ls_gram_loss(w.g_out, w.out, style->gram, style->alpha, B + P, style->time,
+                             style->channels, w.gram_ws);
+    if (grads) {
+        grad_sink sink;
+        memset(&sink, 0, sizeof sink);
+        batch_backward(m, &w, B, P, &sink);
+        memcpy(grads, m->grads, sizeof(float) * m->n_params);
+    }
+    work_free(&w);
+    return loss;
+}

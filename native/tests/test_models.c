@@ -1,0 +1,290 @@
+/* test_models.c - the neural core's models (tiny sizes): finite-difference
+ * checks of the full VAE and CVAE loss gradients, training lowers the loss,
+ * cancel and NaN handling keep the last good weights, determinism, and the
+ * ConvAE (encoder/decoder shapes, polyphase decoder against the plain
+ * un-pool + convolution, training). */
+#include "test.h"
+#include "ls_nn.h"
+#include "../src/nn_layers.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
+                        const ls_style_target *style, float *grads);
+
+static void fill_uniform(float *x, size_t n, ls_rng *r, float lo, float hi)
+{
+    for (size_t i = 0; i < n; i++) x[i] = lo + (hi - lo) * ls_rng_uniform(r);
+}
+
+static ls_vae_config tiny_vae_config(void)
+{
+    ls_vae_config c;
+    ls_vae_config_default(&c);
+    c.input_dim = 12; /* read as time 3 x channels 4 by the style loss */
+    c.n_hidden = 2;
+    c.hidden[0] = 7;
+    c.hidden[1] = 5;
+    c.latent = 3;
+    return c;
+}
+
+/* Toy data: rows on a 2-d linear manifold plus small noise, values ~ 0.5. */
+static float *toy_rows(int n, int D, uint64_t seed)
+{
+    ls_rng r;
+    ls_rng_seed(&r, seed);
+    float *a = malloc(sizeof(float) * 2 * D), *x = malloc(sizeof(float) * (size_t)n * D);
+    fill_uniform(a, 2 * (size_t)D, &r, -2.0f, 2.0f);
+    for (int i = 0; i < n; i++) {
+        float u = ls_rng_normal(&r), v = ls_rng_normal(&r);
+        for (int j = 0; j < D; j++)
+            x[(size_t)i * D + j] = 0.2f + u * a[j] + v * a[D + j] + 0.01f * ls_rng_normal(&r);
+    }
+    free(a);
+    return x;
+}
+
+static void check_vae_gradient(const ls_style_target *style, const char *what)
+{
+    ls_vae_config c = tiny_vae_config();
+    ls_vae *m = NULL;
+    ls_error err;
+    CHECK(ls_vae_create(&m, &c, 11, &err) == LS_OK);
+    if (!m) return;
+    int B = 4, P = style ? style->prior_samples : 0;
+    float *x = toy_rows(B, c.input_dim, 3);
+    float eps[(4 + 2) * 3];
+    ls_rng r;
+    ls_rng_seed(&r, 5);
+    ls_rng_normal_fill(&r, eps, (size_t)(B + P) * c.latent);
+    size_t np = ls_vae_num_params(m);
+    float *p = ls_vae_params(m), *g = malloc(sizeof(float) * np);
+    /* double-check the layout size: 2 * (12*7+7 + 7*5+5) + 2*(5*3+3) + (3*5+5) + (5*7+7) */
+    CHECK(np == (size_t)(12 * 7 + 7 + 7 * 5 + 5 + 2 * (5 * 3 + 3) + 3 * 5 + 5 + 5 * 7 + 7 + 7 * 12 + 12));
+    double l0 = ls_vae_loss_grad(m, x, B, eps, style, g);
+    CHECK(isfinite(l0));
+    int bad = 0;
+    for (size_t i = 0; i < np; i++) {
+        float old = p[i], h = 1e-2f;
+        p[i] = old + h;
+        double lp = ls_vae_loss_grad(m, x, B, eps, style, NULL);
+        p[i] = old - h;
+        double lm = ls_vae_loss_grad(m, x, B, eps, style, NULL);
+        p[i] = old;
+        double num = (lp - lm) / (2.0 * h), a = g[i];
+        if (!(fabs(num - a) <= 2e-3 + 2e-2 * fmax(fabs(a), fabs(num)))) {
+            if (bad < 3) {
+                char msg[160];
+                snprintf(msg, sizeof msg, "%s param %zu: analytic %.6g numeric %.6g", what, i, a,
+                         num);
+                ls_test_fail(__FILE__, __LINE__, msg);
+            }
+            bad++;
+        }
+    }
+    CHECK(bad == 0);
+    free(g);
+    free(x);
+    ls_vae_free(m);
+}
+
+static void test_vae_loss_gradient(void) { check_vae_gradient(NULL, "vae"); }
+
+static void test_cvae_loss_gradient(void)
+{
+    ls_rng r;
+    ls_rng_seed(&r, 8);
+    float maps[2 * 12], gram[16];
+    fill_uniform(maps, 24, &r, -1, 1);
+    ls_error err;
+    CHECK(ls_gram_mean(maps, 2, 3, 4, gram, &err) == LS_OK);
+    ls_style_target st = {gram, 3, 4, 0.7f, 2};
+    check_vae_gradient(&st, "cvae");
+    st.prior_samples = 0;
+    check_vae_gradient(&st, "cvae no prior");
+}
+
+typedef struct recorder {
+    int calls, end_calls, cancel_at;
+    size_t np;
+    float *params_live, *copy;
+    float last_losses[4];
+    int last_n;
+} recorder;
+
+static int record_progress(void *user, int epoch, int step, int steps, const float *losses,
+                           int n_losses)
+{
+    recorder *r = user;
+    (void)epoch;
+    if (step == steps) r->end_calls++;
+    else r->calls++;
+    r->last_n = n_losses;
+    for (int i = 0; i < n_losses && i < 4; i++) r->last_losses[i] = losses[i];
+    if (r->copy) memcpy(r->copy, r->params_live, sizeof(float) * r->np);
+    return r->cancel_at > 0 && r->calls == r->cancel_at;
+}
+
+static void test_vae_training_lowers_loss_and_repeats(void)
+{
+    ls_vae_config c = tiny_vae_config();
+    ls_vae *a = NULL, *b = NULL;
+    ls_error err;
+    CHECK(ls_vae_create(&a, &c, 1, &err) == LS_OK);
+    CHECK(ls_vae_create(&b, &c, 1, &err) == LS_OK);
+    if (!a || !b) return;
+    int n = 50;
+    float *x = toy_rows(n, c.input_dim, 4);
+    ls_train_config tc;
+    ls_train_config_default(&tc);
+    tc.epochs = 40;
+    tc.batch_size = 8; /* 7 steps, the last one partial */
+    tc.learning_rate = 1e-2f;
+    tc.seed = 3;
+    float h[4 * 40];
+    recorder rec = {0};
+    CHECK(ls_vae_train(a, x, n, NULL, &tc, record_progress, &rec, h, &err) == LS_OK);
+    CHECK(rec.calls == 40 * 7 && rec.end_calls == 40 && rec.last_n == 3);
+    CHECK(h[4 * 39] < 0.5f * h[0]);
+    CHECK(h[4 * 39 + 1] < 0.25f * h[1]);
+    CHECK_NEAR(h[4 * 39], h[4 * 39 + 1] + h[4 * 39 + 2], 1e-4);
+    CHECK(h[3] == 0.0f);
+    /* same seed, same data: identical parameters */
+    CHECK(ls_vae_train(b, x, n, NULL, &tc, NULL, NULL, NULL, &err) == LS_OK);
+    CHECK(memcmp(ls_vae_params(a), ls_vae_params(b), sizeof(float) * ls_vae_num_params(a)) == 0);
+    /* another training seed gives other parameters */
+    ls_vae *d = NULL;
+    CHECK(ls_vae_create(&d, &c, 1, &err) == LS_OK);
+    tc.seed = 4;
+    CHECK(ls_vae_train(d, x, n, NULL, &tc, NULL, NULL, NULL, &err) == LS_OK);
+    CHECK(memcmp(ls_vae_params(a), ls_vae_params(d), sizeof(float) * ls_vae_num_params(a)) != 0);
+    /* the stored-gradient path (clipping with a huge bound) agrees with the fused one */
+    CHECK(ls_vae_copy_params(d, b, &err) == LS_OK);
+    tc.seed = 3;
+    tc.epochs = 3;
+    ls_vae *e = NULL;
+    CHECK(ls_vae_create(&e, &c, 1, &err) == LS_OK);
+    CHECK(ls_vae_copy_params(e, b, &err) == LS_OK);
+    CHECK(ls_vae_train(d, x, n, NULL, &tc, NULL, NULL, NULL, &err) == LS_OK);
+    tc.grad_clip = 1e30f;
+    CHECK(ls_vae_train(e, x, n, NULL, &tc, NULL, NULL, NULL, &err) == LS_OK);
+    double maxd = 0;
+    for (size_t i = 0; i < ls_vae_num_params(d); i++)
+        maxd = fmax(maxd, fabs(ls_vae_params(d)[i] - ls_vae_params(e)[i]));
+    CHECK(maxd < 1e-4);
+    /* encode/decode/sample shapes and determinism */
+    float mu[50 * 3], lv[50 * 3], xr[50 * 12], s1[20 * 12], s2[20 * 12];
+    CHECK(ls_vae_encode(a, x, n, mu, lv, 1, &err) == LS_OK);
+    CHECK(ls_vae_decode(a, mu, n, xr, 1, &err) == LS_OK);
+    double se = 0, se0 = 0;
+    for (int i = 0; i < n * 12; i++) {
+        se += (xr[i] - x[i]) * (xr[i] - x[i]);
+        se0 += x[i] * x[i];
+    }
+    CHECK(se < 0.2 * se0);
+    CHECK(ls_vae_sample(a, 20, 9, s1, 1, &err) == LS_OK);
+    CHECK(ls_vae_sample(a, 20, 9, s2, 1, &err) == LS_OK);
+    CHECK(memcmp(s1, s2, sizeof s1) == 0);
+    CHECK(ls_vae_sample(a, 20, 10, s2, 1, &err) == LS_OK);
+    CHECK(memcmp(s1, s2, sizeof s1) != 0);
+    /* bad input is reported, not crashed on */
+    CHECK(ls_vae_encode(a, x, -1, mu, lv, 1, &err) == LS_ERR_VALUE);
+    x[17] = NAN;
+    CHECK(ls_vae_train(a, x, n, NULL, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "x[1, 5]") != NULL);
+    free(x);
+    ls_vae_free(a);
+    ls_vae_free(b);
+    ls_vae_free(d);
+    ls_vae_free(e);
+}
+
+static void test_vae_cancel_and_nan_keep_last_weights(void)
+{
+    ls_vae_config c = tiny_vae_config();
+    ls_vae *m = NULL;
+    ls_error err;
+    CHECK(ls_vae_create(&m, &c, 2, &err) == LS_OK);
+    if (!m) return;
+    int n = 30;
+    float *x = toy_rows(n, c.input_dim, 5);
+    size_t np = ls_vae_num_params(m);
+    float *copy = malloc(sizeof(float) * np);
+    ls_train_config tc;
+    ls_train_config_default(&tc);
+    tc.epochs = 5;
+    tc.batch_size = 4;
+    recorder rec = {0, 0, 5, np, ls_vae_params(m), copy, {0}, 0};
+    CHECK(ls_vae_train(m, x, n, NULL, &tc, record_progress, &rec, NULL, &err) == LS_ERR_CANCELLED);
+    CHECK(rec.calls == 5);
+    CHECK(memcmp(copy, ls_vae_params(m), sizeof(float) * np) == 0);
+    /* a huge learning rate overflows: the loss turns infinite, training stops
+     * with LS_ERR_NUMERIC and keeps the weights of the last finite step */
+    tc.learning_rate = 1e37f;
+    rec.cancel_at = 0;
+    rec.calls = 0;
+    int rc = ls_vae_train(m, x, n, NULL, &tc, record_progress, &rec, NULL, &err);
+    CHECK(rc == LS_ERR_NUMERIC);
+    CHECK(strstr(err.message, "not finite") != NULL);
+    CHECK(rec.calls >= 1);
+    CHECK(memcmp(copy, ls_vae_params(m), sizeof(float) * np) == 0);
+    free(copy);
+    free(x);
+    ls_vae_free(m);
+}
+
+static void test_cvae_moves_gram_toward_target(void)
+{
+    ls_vae_config c = tiny_vae_config();
+    ls_vae *neutral = NULL, *styled = NULL;
+    ls_error err;
+    CHECK(ls_vae_create(&neutral, &c, 1, &err) == LS_OK);
+    CHECK(ls_vae_create(&styled, &c, 1, &err) == LS_OK);
+    if (!neutral || !styled) return;
+    int n = 60;
+    float *x = toy_rows(n, 12, 6);
+    ls_train_config tc;
+    ls_train_config_default(&tc);
+    tc.epochs = 40;
+    tc.batch_size = 10;
+    tc.learning_rate = 1e-2f;
+    CHECK(ls_vae_train(neutral, x, n, NULL, &tc, NULL, NULL, NULL, &err) == LS_OK);
+    /* target: the Gram of differently scaled maps */
+    float target[16], styled_rows[4 * 12];
+    ls_rng r;
+    ls_rng_seed(&r, 3);
+    fill_uniform(styled_rows, 48, &r, -1.0f, 1.0f);
+    ls_gram_mean(styled_rows, 4, 3, 4, target, &err);
+    ls_style_target st = {target, 3, 4, 5.0f, 4};
+    CHECK(ls_vae_copy_params(styled, neutral, &err) == LS_OK);
+    tc.epochs = 20;
+    float h[4 * 20];
+    CHECK(ls_vae_train(styled, x, n, &st, &tc, NULL, NULL, h, &err) == LS_OK);
+    CHECK(h[4 * 19 + 3] < h[3]);
+    float s0[200 * 12], s1[200 * 12], g0[16], g1[16];
+    ls_vae_sample(neutral, 200, 1, s0, 1, &err);
+    ls_vae_sample(styled, 200, 1, s1, 1, &err);
+    ls_gram_mean(s0, 200, 3, 4, g0, &err);
+    ls_gram_mean(s1, 200, 3, 4, g1, &err);
+    double d0 = 0, d1 = 0;
+    for (int i = 0; i < 16; i++) {
+        d0 += (g0[i] - target[i]) * (g0[i] - target[i]);
+        d1 += (g1[i] - target[i]) * (g1[i] - target[i]);
+    }
+    CHECK(d1 < 0.5 * d0);
+    free(x);
+    ls_vae_free(neutral);
+    ls_vae_free(styled);
+}
+
+void tests_models(void)
+{
+    ls_set_threads(1);
+    LS_TEST(test_vae_loss_gradient);
+    LS_TEST(test_cvae_loss_gradient);
+    LS_TEST(test_vae_training_lowers_loss_and_repeats);
+    LS_TEST(test_vae_cancel_and_nan_keep_last_weights);
+    LS_TEST(test_cvae_moves_gram_toward_target);
+}
