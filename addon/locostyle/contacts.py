@@ -31,7 +31,7 @@ class ContactParams:
     enter_height: float = 0.04
     exit_height: float = 0.07
     enter_speed: float = 0.35
-    exit_speed: float = 0.70
+    exit_speed: float = 0.55
     min_contact: int = 3
     min_gap: int = 3
     rest_percentile: float = 5.0

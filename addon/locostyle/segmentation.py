@@ -12,12 +12,13 @@ ends when the right foot touches down. So walking alternates
   speed is below ``stand_speed``) and ends at the swing foot's touchdown; it is named after
   the foot that stays planted (the right foot leaves first -> ``beginLeftStance``).
 - ``end{Left,Right}Stance``: the last step before standing: from the stance foot's
-  touchdown, over the other foot's closing step, until the hips have settled (speed below
-  ``stand_speed``) after the last touchdown.
+  touchdown, over the other foot's closing step, until the hips have settled after the
+  last touchdown (the first frame slower than ``stand_speed``, else the slowest frame
+  within ``end_settle_max`` seconds).
 - A clip "starts standing" when both feet are planted on its first frame and stay so for
   ``stand_time`` seconds with the hips slower than ``moving_speed``; it "ends standing"
-  when no foot lifts off after the last touchdown and the hips end slower than
-  ``moving_speed``. Partial steps at a clip that starts or ends mid-walk are dropped.
+  when no foot lifts off after the last touchdown, both feet are planted on the last
+  frame and the hips slow down below ``moving_speed`` after the last touchdown. Partial steps at a clip that starts or ends mid-walk are dropped.
 
 Frames: a ``Primitive(name, start, end, duration)`` covers frames ``start..end`` with
 ``end`` the first frame of the next primitive (the touchdown that closes the step), so
@@ -137,7 +138,7 @@ def analyse(positions, frame_time: float, action: str = "walk",
     last_down = downs[-1][0] if downs else -1
     ends_standing = bool(
         downs and not any(f > last_down for f, _ in lifts) and c[-1].all() and
-        speed[-1] < p.moving_speed)
+        speed[last_down:].min() < p.moving_speed)
 
     prims: List[Primitive] = []
     ft = frame_time
@@ -184,10 +185,10 @@ def analyse(positions, frame_time: float, action: str = "walk",
     end_step = None
     if ends_standing and len(downs) >= 2 and steps and steps[-1] is not None:
         f0, f1, foot0 = steps[-1]
-        e = f1
         limit = min(n - 1, f1 + int(round(p.end_settle_max / ft)))
-        while e < limit and speed[e] >= p.stand_speed:
-            e += 1
+        tail = speed[f1:limit + 1]
+        slow = np.flatnonzero(tail < p.stand_speed)
+        e = f1 + int(slow[0] if slow.size else np.argmin(tail))
         end_step = (f0, e, foot0)
         steps = steps[:-1]
 

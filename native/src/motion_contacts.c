@@ -14,7 +14,7 @@ void ls_contact_params_default(ls_contact_params *p)
     p->enter_height = 0.04;
     p->exit_height = 0.07;
     p->enter_speed = 0.35;
-    p->exit_speed = 0.70;
+    p->exit_speed = 0.55;
     p->min_contact = 3;
     p->min_gap = 3;
     p->rest_percentile = 5.0;
