@@ -67,3 +67,12 @@ def test_walks_follow_the_observed_frequencies():
     firsts = [g.walk(5, rng)[0] for _ in range(400)]
     share = firsts.count("walk_beginLeftStance") / len(firsts)
     assert 0.3 < share < 0.7
+
+
+def test_graph_without_standing_primitives_still_walks():
+    g = MotionGraph.from_sequences("walk", [["walk_leftStance", "walk_rightStance",
+                                             "walk_leftStance"]])
+    assert not g.stands
+    w = g.walk(5, np.random.default_rng(0))
+    assert len(w) == 5 and all((a, b) in g.edges for a, b in zip(w[:-1], w[1:]))
+    assert graph().stands

@@ -8,7 +8,8 @@ standing) and end nodes (last primitive, a stop to standing) are counted too.
 ``walk(steps, rng)`` draws a random walk of exactly ``steps`` primitives that starts at a
 begin node and ends at an end node, choosing each transition with its observed
 probability among the transitions that can still finish in the remaining steps.
-The graph serialises to a JSON-friendly dict (``to_dict``/``from_dict``) kept in the
+Where the data held no begin (or end) primitive at all, walks may begin (end) at any
+node instead (``stands`` tells). The graph serialises to a JSON-friendly dict (``to_dict``/``from_dict``) kept in the
 style library's metadata.
 """
 from __future__ import annotations
@@ -71,13 +72,37 @@ class MotionGraph:
         total = float(sum(out.values()))
         return {b: c / total for b, c in out.items()} if total else {}
 
+    def begin_nodes(self) -> Dict[str, int]:
+        """Begin nodes with counts; when the data showed none (every clip started mid-walk),
+        every node that has successors, weighted by its out-count."""
+        if self.begin:
+            return self.begin
+        out: Counter = Counter()
+        for (a, _), c in self.edges.items():
+            out[a] += c
+        return dict(out)
+
+    def end_nodes(self) -> Dict[str, int]:
+        """End nodes with counts; when the data showed none, every node with predecessors."""
+        if self.end:
+            return self.end
+        inc: Counter = Counter()
+        for (_, b), c in self.edges.items():
+            inc[b] += c
+        return dict(inc)
+
+    @property
+    def stands(self) -> bool:
+        """True when walks really begin and end with begin/end (standing) primitives."""
+        return bool(self.begin) and bool(self.end)
+
     def _can_finish(self, max_steps: int) -> np.ndarray:
         """ok[k, i]: from node i a walk of exactly k more primitives (k >= 1 counting i)
         can end at an end node."""
         n = len(self.nodes)
         idx = {name: i for i, name in enumerate(self.nodes)}
         ok = np.zeros((max_steps + 1, n), dtype=bool)
-        for name in self.end:
+        for name in self.end_nodes():
             ok[1, idx[name]] = True
         succ = [[idx[b] for (a, b) in self.edges if a == name] for name in self.nodes]
         for k in range(2, max_steps + 1):
@@ -89,19 +114,19 @@ class MotionGraph:
         """Walk lengths (1..max_steps) that can go from a begin node to an end node."""
         ok = self._can_finish(max_steps)
         idx = {name: i for i, name in enumerate(self.nodes)}
-        return [k for k in range(1, max_steps + 1) if any(ok[k, idx[b]] for b in self.begin)]
+        return [k for k in range(1, max_steps + 1)
+                if any(ok[k, idx[b]] for b in self.begin_nodes())]
 
     def walk(self, steps: int, rng: Optional[np.random.Generator] = None) -> List[str]:
         """A random walk of exactly `steps` primitives from a begin node to an end node."""
         if not isinstance(steps, (int, np.integer)) or steps < 1:
             raise ValueError(f"steps must be a positive integer, got {steps!r}")
-        if not self.begin or not self.end:
-            raise ValueError(f"motion graph '{self.action}' has no begin or no end primitive "
-                             f"(begin: {sorted(self.begin)}, end: {sorted(self.end)})")
+        if not self.nodes or not self.edges and not (self.begin and self.end):
+            raise ValueError(f"motion graph '{self.action}' is empty: no transition was seen")
         rng = rng if rng is not None else np.random.default_rng()
         ok = self._can_finish(int(steps))
         idx = {name: i for i, name in enumerate(self.nodes)}
-        starts = [(b, c) for b, c in self.begin.items() if ok[steps, idx[b]]]
+        starts = [(b, c) for b, c in self.begin_nodes().items() if ok[steps, idx[b]]]
         if not starts:
             lengths = self.possible_lengths(max(8, int(steps) + 4))
             raise ValueError(f"motion graph '{self.action}': no walk of exactly {steps} primitives "

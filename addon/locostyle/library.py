@@ -1,0 +1,334 @@
+"""The style library: ONE file with everything needed to generate motion.
+
+Contents (a ``locostyle.store`` file, saved atomically):
+
+* the convolutional autoencoder (``convae/params``) and the per-channel normalisation
+  statistics (``norm/mean``, ``norm/std``);
+* per primitive (e.g. ``walk_leftStance``): the neutral VAE (``vae/<p>/params``), its
+  normalised training clips (``clips/<p>``, (n, 60, 66), kept so styles can be added
+  later without the original files) and its real durations (``durations/<p>``, seconds);
+* per style and primitive: the CVAE (``cvae/<style>/<p>/params``) and the style's
+  duration model; the style's example file names and how each primitive's target was
+  obtained (own instances or the whole-example fallback) live in the metadata;
+* the motion graph of every action, the skeleton (canonical joint names, parents and
+  T-pose offsets in metres) and the training settings.
+
+``Library.load`` validates the file (``locostyle.ModelError`` names the file and what
+is wrong); models are built lazily and cached.
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from . import skeleton as sk
+from . import store
+from ._native import ModelError
+from .graph import MotionGraph, short_name
+
+FORMAT = "locostyle-library"
+FORMAT_VERSION = 1
+NEUTRAL = "neutral"
+
+
+@dataclass
+class Skeleton:
+    """The canonical skeleton of a library (offsets in metres, a T-pose facing +Z)."""
+    joint_names: List[str]
+    parents: np.ndarray
+    offsets: np.ndarray
+
+    def bone_lengths(self) -> np.ndarray:
+        return np.linalg.norm(self.offsets[1:], axis=1)
+
+
+@dataclass
+class DurationModel:
+    """Log-normal step duration (seconds): log d ~ N(mean, std), clipped to [lo, hi]."""
+    mean: float
+    std: float
+    lo: float
+    hi: float
+
+    @classmethod
+    def fit(cls, durations, std_floor: float = 0.03) -> "DurationModel":
+        d = np.asarray(durations, dtype=np.float64)
+        d = d[np.isfinite(d) & (d > 0)]
+        if d.size == 0:
+            raise ValueError("duration model: no positive duration to fit")
+        logs = np.log(d)
+        return cls(float(logs.mean()), float(max(logs.std(), std_floor)),
+                   float(d.min() * 0.8), float(d.max() * 1.25))
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        d = np.exp(self.mean + self.std * rng.standard_normal(n))
+        return np.clip(d, self.lo, self.hi)
+
+    def to_dict(self) -> dict:
+        return {"mean": self.mean, "std": self.std, "lo": self.lo, "hi": self.hi}
+
+    @classmethod
+    def from_dict(cls, d) -> "DurationModel":
+        return cls(float(d["mean"]), float(d["std"]), float(d["lo"]), float(d["hi"]))
+
+
+@dataclass
+class PrimitiveModel:
+    """A primitive's neutral VAE parameters, training clips and durations."""
+    name: str
+    params: np.ndarray
+    clips: np.ndarray          # (n, window, 66) normalised
+    durations: np.ndarray      # (n,) seconds
+    duration: DurationModel
+    history: List[float] = field(default_factory=list)
+
+
+@dataclass
+class StyleModel:
+    """A style: one CVAE per primitive, its timing and where its targets came from."""
+    name: str
+    examples: List[str]
+    alpha: float
+    epochs: int
+    params: Dict[str, np.ndarray]
+    durations: Dict[str, DurationModel]
+    target_source: Dict[str, str]   # primitive -> "instances (n)" | "whole example"
+    seconds: float = 0.0
+
+
+class Library:
+    """A trained style library (see the module doc)."""
+
+    def __init__(self, *, convae_config: dict, convae_params: np.ndarray, norm_mean: np.ndarray,
+                 norm_std: np.ndarray, vae_config: dict, primitives: Dict[str, PrimitiveModel],
+                 graphs: Dict[str, MotionGraph], skeleton: Skeleton, frame_time: float,
+                 settings: dict, styles: Optional[Dict[str, StyleModel]] = None,
+                 training_files: Optional[List[str]] = None, timings: Optional[dict] = None):
+        self.convae_config = dict(convae_config)
+        self.convae_params = np.ascontiguousarray(convae_params, dtype=np.float32)
+        self.norm_mean = np.asarray(norm_mean, dtype=np.float32)
+        self.norm_std = np.asarray(norm_std, dtype=np.float32)
+        self.vae_config = dict(vae_config)
+        self.primitives = dict(primitives)
+        self.graphs = dict(graphs)
+        self.skeleton = skeleton
+        self.frame_time = float(frame_time)
+        self.settings = dict(settings)
+        self.style_models: Dict[str, StyleModel] = dict(styles or {})
+        self.training_files = list(training_files or [])
+        self.timings = dict(timings or {})
+        self.path: Optional[str] = None
+        self._convae = None
+        self._vaes: Dict[tuple, object] = {}
+
+    # -- properties --------------------------------------------------------------------
+    @property
+    def styles(self) -> List[str]:
+        """Style names, "neutral" first."""
+        return [NEUTRAL] + sorted(self.style_models)
+
+    @property
+    def actions(self) -> List[str]:
+        return sorted(self.graphs)
+
+    def primitive_names(self, action: Optional[str] = None) -> List[str]:
+        return sorted(p for p in self.primitives if action is None or p.startswith(action + "_"))
+
+    def graph(self, action: str) -> MotionGraph:
+        if action not in self.graphs:
+            raise ValueError(f"library has no action '{action}'; it has {self.actions}")
+        return self.graphs[action]
+
+    def check_style(self, style: str) -> str:
+        if style not in self.styles:
+            where = f" ({self.path})" if self.path else ""
+            raise ValueError(f"library{where} has no style '{style}'; styles: {self.styles}")
+        return style
+
+    # -- models ------------------------------------------------------------------------
+    def convae(self):
+        """The conv autoencoder (built once, parameters from the file)."""
+        if self._convae is None:
+            from . import nn
+            c = self.convae_config
+            m = nn.ConvAE(channels=c["channels"], filters=c["filters"], kernel=c["kernel"],
+                          window=c["window"], dropout=c["dropout"], seed=0)
+            _set_params(m, self.convae_params, "convae")
+            self._convae = m
+        return self._convae
+
+    def vae(self, primitive: str, style: str = NEUTRAL):
+        """The (C)VAE of a primitive in a style (the neutral VAE for "neutral")."""
+        key = (primitive, style)
+        if key not in self._vaes:
+            if primitive not in self.primitives:
+                raise ValueError(f"library has no primitive '{primitive}'; it has "
+                                 f"{sorted(self.primitives)}")
+            self.check_style(style)
+            params = (self.primitives[primitive].params if style == NEUTRAL
+                      else self.style_models[style].params[primitive])
+            self._vaes[key] = make_vae(self.vae_config, params)
+        return self._vaes[key]
+
+    def duration_model(self, primitive: str, style: str = NEUTRAL) -> DurationModel:
+        if style != NEUTRAL and primitive in self.style_models[style].durations:
+            return self.style_models[style].durations[primitive]
+        return self.primitives[primitive].duration
+
+    def normalise(self, x: np.ndarray) -> np.ndarray:
+        return ((x - self.norm_mean) / self.norm_std).astype(np.float32)
+
+    def denormalise(self, x: np.ndarray) -> np.ndarray:
+        return (x * self.norm_std + self.norm_mean).astype(np.float32)
+
+    def set_style(self, style: StyleModel) -> None:
+        """Add or replace a style (drops cached models of that style)."""
+        if style.name == NEUTRAL:
+            raise ValueError("'neutral' is the library's own style and cannot be replaced")
+        self.style_models[style.name] = style
+        self._vaes = {k: v for k, v in self._vaes.items() if k[1] != style.name}
+
+    # -- info --------------------------------------------------------------------------
+    def info(self) -> dict:
+        """A JSON-friendly summary: styles, actions, primitives, sizes, settings."""
+        prims = {}
+        for name, p in sorted(self.primitives.items()):
+            prims[name] = {"instances": int(len(p.durations)),
+                           "duration_mean_s": float(np.exp(p.duration.mean)),
+                           "duration_min_s": float(p.durations.min()) if len(p.durations) else 0.0,
+                           "duration_max_s": float(p.durations.max()) if len(p.durations) else 0.0}
+        styles = {NEUTRAL: {"examples": [], "primitives": sorted(self.primitives)}}
+        for name, s in sorted(self.style_models.items()):
+            styles[name] = {"examples": list(s.examples), "alpha": s.alpha, "epochs": s.epochs,
+                            "targets": dict(s.target_source), "seconds": round(s.seconds, 2)}
+        return {"path": self.path, "format": FORMAT, "version": FORMAT_VERSION,
+                "styles": self.styles, "actions": self.actions,
+                "graphs": {a: g.to_dict() for a, g in self.graphs.items()},
+                "primitives": prims, "style_details": styles,
+                "convae": dict(self.convae_config), "vae": dict(self.vae_config),
+                "frame_time": self.frame_time, "joints": list(self.skeleton.joint_names),
+                "training_files": len(self.training_files), "timings": dict(self.timings),
+                "settings": dict(self.settings)}
+
+    # -- files -------------------------------------------------------------------------
+    def save(self, path) -> None:
+        """Write the library atomically (the previous file stays intact on failure)."""
+        tensors = {"convae/params": self.convae_params, "norm/mean": self.norm_mean,
+                   "norm/std": self.norm_std, "skeleton/offsets": self.skeleton.offsets,
+                   "skeleton/parents": np.asarray(self.skeleton.parents, dtype=np.int32)}
+        prim_meta = {}
+        for name, p in self.primitives.items():
+            tensors[f"vae/{name}/params"] = p.params
+            tensors[f"clips/{name}"] = p.clips
+            tensors[f"durations/{name}"] = np.asarray(p.durations, dtype=np.float32)
+            prim_meta[name] = {"duration": p.duration.to_dict(),
+                               "history": [float(x) for x in p.history[-400:]]}
+        style_meta = {}
+        for sname, s in self.style_models.items():
+            for prim, params in s.params.items():
+                tensors[f"cvae/{sname}/{prim}/params"] = params
+            style_meta[sname] = {"examples": list(s.examples), "alpha": float(s.alpha),
+                                 "epochs": int(s.epochs), "seconds": float(s.seconds),
+                                 "primitives": sorted(s.params),
+                                 "durations": {k: v.to_dict() for k, v in s.durations.items()},
+                                 "target_source": dict(s.target_source)}
+        meta = {"format": FORMAT, "version": FORMAT_VERSION, "created": time.time(),
+                "convae": self.convae_config, "vae": self.vae_config,
+                "primitives": prim_meta, "styles": style_meta,
+                "graphs": {a: g.to_dict() for a, g in self.graphs.items()},
+                "skeleton": {"joint_names": list(self.skeleton.joint_names)},
+                "frame_time": self.frame_time, "settings": self.settings,
+                "training_files": self.training_files, "timings": self.timings}
+        store.save(os.fspath(path), tensors, meta)
+        self.path = os.fspath(path)
+
+    @classmethod
+    def load(cls, path) -> "Library":
+        """Read and validate a library file (ModelError / OSError with the file name)."""
+        path = os.fspath(path)
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"style library '{path}' does not exist")
+        tensors, meta = store.load(path)
+
+        def need(name):
+            if name not in tensors:
+                raise ModelError(f"'{path}': not a complete style library (missing tensor '{name}')")
+            return tensors[name]
+
+        if meta.get("format") != FORMAT:
+            raise ModelError(f"'{path}': not a LocoStyle style library (format "
+                             f"{meta.get('format')!r}, expected {FORMAT!r})")
+        if meta.get("version") != FORMAT_VERSION:
+            raise ModelError(f"'{path}': library format version {meta.get('version')}, this "
+                             f"LocoStyle reads version {FORMAT_VERSION}")
+        try:
+            prims = {}
+            for name, pm in meta["primitives"].items():
+                prims[name] = PrimitiveModel(
+                    name=name, params=need(f"vae/{name}/params"), clips=need(f"clips/{name}"),
+                    durations=need(f"durations/{name}"),
+                    duration=DurationModel.from_dict(pm["duration"]),
+                    history=list(pm.get("history", [])))
+            styles = {}
+            for sname, sm in meta["styles"].items():
+                styles[sname] = StyleModel(
+                    name=sname, examples=list(sm["examples"]), alpha=float(sm["alpha"]),
+                    epochs=int(sm["epochs"]),
+                    params={p: need(f"cvae/{sname}/{p}/params") for p in sm["primitives"]},
+                    durations={k: DurationModel.from_dict(v) for k, v in sm["durations"].items()},
+                    target_source=dict(sm.get("target_source", {})),
+                    seconds=float(sm.get("seconds", 0.0)))
+            graphs = {a: MotionGraph.from_dict(g) for a, g in meta["graphs"].items()}
+            skel = Skeleton(list(meta["skeleton"]["joint_names"]),
+                            np.asarray(need("skeleton/parents"), dtype=np.int32),
+                            np.asarray(need("skeleton/offsets"), dtype=np.float32))
+            lib = cls(convae_config=meta["convae"], convae_params=need("convae/params"),
+                      norm_mean=need("norm/mean"), norm_std=need("norm/std"),
+                      vae_config=meta["vae"], primitives=prims, graphs=graphs, skeleton=skel,
+                      frame_time=float(meta["frame_time"]), settings=meta.get("settings", {}),
+                      styles=styles, training_files=meta.get("training_files", []),
+                      timings=meta.get("timings", {}))
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, ModelError):
+                raise
+            raise ModelError(f"'{path}': malformed style library metadata ({exc!r})") from None
+        if skel.offsets.shape != (len(skel.joint_names), 3) or len(skel.parents) != len(skel.joint_names):
+            raise ModelError(f"'{path}': skeleton arrays do not match its {len(skel.joint_names)} joints")
+        channels = int(lib.convae_config.get("channels", 0))
+        if lib.norm_mean.shape != (channels,) or lib.norm_std.shape != (channels,):
+            raise ModelError(f"'{path}': normalisation statistics have shape {lib.norm_mean.shape}, "
+                             f"expected ({channels},)")
+        lib.path = path
+        return lib
+
+
+def _set_params(model, params: np.ndarray, what: str) -> None:
+    target = model.params
+    if target.size != params.size:
+        raise ModelError(f"{what}: the library holds {params.size} parameters, the model "
+                         f"expects {target.size} (incompatible sizes)")
+    target[...] = np.asarray(params, dtype=np.float32).reshape(target.shape)
+
+
+def make_vae(vae_config: dict, params: Optional[np.ndarray] = None, seed: int = 0):
+    """A VAE of the library's sizes, with the given parameters when not None."""
+    from . import nn
+    m = nn.VAE(input_dim=vae_config["input_dim"], hidden=tuple(vae_config["hidden"]),
+               latent=vae_config["latent"], seed=seed)
+    if params is not None:
+        _set_params(m, params, "vae")
+    return m
+
+
+def display_name(primitive: str) -> str:
+    """'walk_leftStance' -> 'leftStance' (for messages)."""
+    return short_name(primitive)
+
+
+def default_skeleton(offsets: np.ndarray) -> Skeleton:
+    return Skeleton(list(sk.CANONICAL_JOINTS), sk.CANONICAL_PARENTS.copy(),
+                    np.asarray(offsets, dtype=np.float32))

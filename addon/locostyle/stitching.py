@@ -1,0 +1,69 @@
+"""Joining sampled primitives into one motion, in the 66-number feature space.
+
+Every primitive clip is body-local (its pose channels) plus root velocities, so a clip
+"starts where the last one ended" simply by continuing the integration of the root
+velocities: the clips are concatenated in feature space and integrated once
+(``features.features_to_positions``) from the start position and heading. The seam
+frame is shared: clip k's first frame replaces clip k-1's last frame only in its
+velocity channels (the interval that follows it belongs to clip k), and the pose
+jump at the seam is spread over the next ``blend`` frames of clip k (the offset
+between the two poses decays linearly to zero), so joints do not jump.
+
+``integrate_root`` integrates root trajectories of many candidate clips at once
+(used to choose the candidate that best follows a path).
+"""
+from __future__ import annotations
+
+from typing import List, Sequence, Tuple
+
+import numpy as np
+
+from .features import TURN_VELOCITY, VELOCITY_X, VELOCITY_Z
+
+DEFAULT_BLEND = 6  # frames (0.2 s at 30 fps)
+
+
+def stitch(clips: Sequence[np.ndarray], blend: int = DEFAULT_BLEND) -> Tuple[np.ndarray, List[Tuple[int, int]]]:
+    """Concatenate (n_k, 66) feature clips into (F, 66) with seam blending.
+    Returns the features and (start_frame, n_frames) of each clip in the result."""
+    if not clips:
+        raise ValueError("stitch: no clip to join")
+    parts = [np.array(clips[0], dtype=np.float32, copy=True)]
+    spans = [(0, parts[0].shape[0])]
+    total = parts[0].shape[0]
+    for clip in clips[1:]:
+        c = np.array(clip, dtype=np.float32, copy=True)
+        if c.shape[0] < 2:
+            raise ValueError(f"stitch: every clip needs at least 2 frames, got {c.shape[0]}")
+        prev = parts[-1]
+        prev[-1, 63:] = c[0, 63:]           # the interval after the seam belongs to clip k
+        offset = prev[-1, :63] - c[0, :63]  # pose jump at the seam
+        nb = min(blend, c.shape[0] - 1)
+        if nb > 0:
+            w = (1.0 - np.arange(1, nb + 1, dtype=np.float32) / (nb + 1))[:, None]
+            c[1:nb + 1, :63] += w * offset[None, :]
+        parts.append(c[1:])
+        spans.append((total - 1, c.shape[0]))
+        total += c.shape[0] - 1
+    return np.concatenate(parts, axis=0), spans
+
+
+def integrate_root(clips: np.ndarray, durations: np.ndarray, position: Sequence[float],
+                   heading: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Root trajectories of K candidate clips (K, T, 66) played over `durations` (K,)
+    seconds from one start (x, z) and heading. Returns (trajectories (K, T, 2), end
+    positions (K, 2), end headings (K,)), the same scheme as features_to_positions."""
+    c = np.asarray(clips, dtype=np.float64)
+    K, T = c.shape[0], c.shape[1]
+    dt = (np.asarray(durations, dtype=np.float64) / max(T - 1, 1))[:, None]
+    w = c[:, :-1, TURN_VELOCITY] * dt
+    h = np.concatenate([np.full((K, 1), heading), heading + np.cumsum(w, axis=1)], axis=1)
+    vx, vz = c[:, :-1, VELOCITY_X], c[:, :-1, VELOCITY_Z]
+    cs, sn = np.cos(h[:, :-1]), np.sin(h[:, :-1])
+    dx = (vx * cs + vz * sn) * dt
+    dz = (-vx * sn + vz * cs) * dt
+    traj = np.zeros((K, T, 2))
+    traj[:, 0, 0], traj[:, 0, 1] = position[0], position[1]
+    traj[:, 1:, 0] = position[0] + np.cumsum(dx, axis=1)
+    traj[:, 1:, 1] = position[1] + np.cumsum(dz, axis=1)
+    return traj, traj[:, -1], h[:, -1]

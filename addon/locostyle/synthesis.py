@@ -1,0 +1,250 @@
+"""New motion from a style library: a walk through the motion graph, one sample per step.
+
+``generate_motion(library, style, steps, seed, path, action, candidates)``:
+
+1. the primitive sequence: a random walk of ``steps`` primitives from standing (a begin
+   primitive) to standing (an end primitive); along a ``path`` the number of steps
+   follows from the path length and the primitives' typical stride;
+2. every step is sampled from its (C)VAE: z ~ N(0, I) -> VAE decoder -> conv decoder ->
+   un-normalise (``sample_clips``), and gets a duration from the style's duration model;
+   without a path, all steps of one primitive are drawn in one batched call;
+3. along a path, each step draws ``candidates`` samples (default 300, one batched call)
+   and keeps the one whose root ends closest to where the walk should be on the path
+   (the path point a proportional share of the remaining length ahead), facing along it;
+4. each clip is resampled from the window length to its duration and stitched in feature
+   space (``stitching``), integrated into world positions (``features_to_positions``)
+   from the path start (or the origin facing +Z);
+5. feet are cleaned (``footclean``): contacts pinned with two-bone leg IK.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from . import features
+from .footclean import clean_feet
+from .library import NEUTRAL, Library
+from .stitching import integrate_root, stitch
+from .windows import resample
+
+DEFAULT_CANDIDATES = 300
+
+
+@dataclass
+class GeneratedMotion:
+    """World joint positions (F, 21, 3) in metres (Y up) and what made them."""
+    positions: np.ndarray
+    frame_time: float
+    primitives: List[Tuple[str, int, int]]   # (name, start_frame, n_frames)
+    style: str = NEUTRAL
+    features: Optional[np.ndarray] = None
+    durations: List[float] = field(default_factory=list)
+    sliding_before: float = float("nan")
+    sliding_after: float = float("nan")
+    path_error: Optional[float] = None
+    seconds: float = 0.0
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.positions.shape[0])
+
+
+def sample_clips(library: Library, primitive: str, style: str, n: int, seed: int) -> np.ndarray:
+    """n clips (n, window, 66) of un-normalised features sampled from a primitive's (C)VAE."""
+    vae = library.vae(primitive, style)
+    x = np.asarray(vae.sample(int(n), int(seed) & 0x7FFFFFFFFFFFFFFF), dtype=np.float32)
+    c = library.convae_config
+    y = np.ascontiguousarray(x.reshape(n, c["window"] // 2, c["filters"]))
+    clips = np.asarray(library.convae().decode(y), dtype=np.float32).reshape(n, c["window"], c["channels"])
+    return library.denormalise(clips)
+
+
+def _clip_frames(duration: float, frame_time: float) -> int:
+    return max(2, int(round(duration / frame_time)) + 1)
+
+
+def path_polyline(path) -> np.ndarray:
+    p = np.asarray(path, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 2:
+        raise ValueError(f"path must be (N >= 2, 2) ground points (x, z), got shape {p.shape}")
+    if not np.isfinite(p).all():
+        raise ValueError("path contains NaN or infinity")
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-9])
+    p = p[keep]
+    if p.shape[0] < 2:
+        raise ValueError("path has zero length")
+    return p
+
+
+class Polyline:
+    """Arc-length parametrised 2D polyline."""
+
+    def __init__(self, points: np.ndarray):
+        self.p = points
+        seg = np.diff(points, axis=0)
+        self.len = np.linalg.norm(seg, axis=1)
+        self.cum = np.concatenate([[0.0], np.cumsum(self.len)])
+        self.dir = seg / self.len[:, None]
+        self.length = float(self.cum[-1])
+
+    def point(self, s: float) -> Tuple[np.ndarray, float]:
+        """(point, heading of the tangent) at arc length s (clamped)."""
+        s = min(max(s, 0.0), self.length)
+        i = int(min(np.searchsorted(self.cum, s, side="right") - 1, len(self.len) - 1))
+        pt = self.p[i] + self.dir[i] * (s - self.cum[i])
+        return pt, math.atan2(self.dir[i, 0], self.dir[i, 1])
+
+    def distance(self, q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """(distances (K,), arc lengths (K,)) of the nearest path points to points q (K, 2)."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1, 2)
+        a = self.p[:-1][None]                                    # (1, S, 2)
+        t = ((q[:, None] - a) * self.dir[None]).sum(-1)          # (K, S)
+        t = np.clip(t, 0.0, self.len[None])
+        near = a + t[..., None] * self.dir[None]
+        d = np.linalg.norm(q[:, None] - near, axis=-1)
+        k = d.argmin(axis=1)
+        rows = np.arange(q.shape[0])
+        return d[rows, k], self.cum[k] + t[rows, k]
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def typical_strides(library: Library, action: str) -> dict:
+    """Median root displacement (m) of each primitive's training clips."""
+    out = {}
+    for name in library.primitive_names(action):
+        p = library.primitives[name]
+        raw = library.denormalise(p.clips)
+        _, end, _ = integrate_root(raw, p.durations, (0.0, 0.0), 0.0)
+        out[name] = float(np.median(np.linalg.norm(end, axis=1)))
+    return out
+
+
+def steps_for_path(library: Library, action: str, length: float) -> int:
+    """Number of primitives whose typical strides cover a path of `length` metres."""
+    g = library.graph(action)
+    stride = typical_strides(library, action)
+    begin = np.mean([stride[b] for b in g.begin]) if g.begin else 0.0
+    end = np.mean([stride[e] for e in g.end]) if g.end else 0.0
+    steady = [v for k, v in stride.items() if k not in g.begin and k not in g.end]
+    ds = max(float(np.mean(steady)) if steady else max(begin, end, 0.3), 0.05)
+    want = 2 + max(0, int(round((length - begin - end) / ds)))
+    lengths = g.possible_lengths(max(want + 6, 8))
+    if not lengths:
+        raise ValueError(f"motion graph '{action}' admits no walk from standing to standing")
+    return min(lengths, key=lambda n: (abs(n - want), n))
+
+
+def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, seed: int = 0,
+                    path=None, action: str = "walk", candidates: Optional[int] = None,
+                    clean: bool = True, blend: int = 6) -> GeneratedMotion:
+    """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres."""
+    t0 = time.perf_counter()
+    library.check_style(style)
+    graph = library.graph(action)
+    rng = np.random.default_rng(seed)
+    ft = library.frame_time
+    poly = None
+    if path is not None:
+        poly = Polyline(path_polyline(path))
+        steps = steps_for_path(library, action, poly.length)
+        start_pos, start_heading = poly.p[0].copy(), poly.point(0.0)[1]
+        n_cand = DEFAULT_CANDIDATES if candidates is None else int(candidates)
+    else:
+        start_pos, start_heading = np.zeros(2), 0.0
+        n_cand = 1 if candidates is None else int(candidates)
+    if n_cand < 1:
+        raise ValueError(f"candidates must be >= 1, got {n_cand}")
+    walk = graph.walk(int(steps), rng)
+    seeds = rng.integers(0, 2**62, size=len(walk) + 1)
+
+    chosen: List[np.ndarray] = []
+    durations: List[float] = []
+    if poly is None and n_cand == 1:
+        # one batched sample call per primitive
+        order = {}
+        for i, name in enumerate(walk):
+            order.setdefault(name, []).append(i)
+        clips = [None] * len(walk)
+        for k, (name, idx) in enumerate(sorted(order.items())):
+            batch = sample_clips(library, name, style, len(idx), int(seeds[k]))
+            d = library.duration_model(name, style).sample(len(idx), rng)
+            for j, i in enumerate(idx):
+                clips[i] = (batch[j], float(d[j]))
+        for c, d in clips:
+            chosen.append(c)
+            durations.append(d)
+    else:
+        pos, head = np.asarray(start_pos, dtype=np.float64), float(start_heading)
+        s_done = 0.0
+        for i, name in enumerate(walk):
+            batch = sample_clips(library, name, style, n_cand, int(seeds[i]))
+            d = library.duration_model(name, style).sample(n_cand, rng)
+            _, ends, heads = integrate_root(batch, d, pos, head)
+            if poly is not None:
+                remaining = len(walk) - i
+                s_goal = poly.length if remaining == 1 else s_done + (poly.length - s_done) / remaining
+                goal, tangent = poly.point(s_goal)
+                cost = np.linalg.norm(ends - goal[None], axis=1) + 0.2 * np.abs(_wrap(heads - tangent))
+                k = int(np.argmin(cost))
+            else:
+                k = 0
+            chosen.append(batch[k])
+            durations.append(float(d[k]))
+            pos, head = ends[k], float(heads[k])
+            if poly is not None:
+                s_done = float(poly.distance(pos[None])[1][0])
+
+    resampled = [resample(c, _clip_frames(d, ft)) for c, d in zip(chosen, durations)]
+    feats, spans = stitch(resampled, blend=blend)
+    positions = features.features_to_positions(feats, ft, start_position=tuple(start_pos),
+                                               start_heading=float(start_heading))
+    before = after = float("nan")
+    if clean and positions.shape[0] > 3:
+        positions, stats = clean_feet(positions, ft)
+        before, after = stats["sliding_before"], stats["sliding_after"]
+    out = GeneratedMotion(positions=positions, frame_time=ft,
+                          primitives=[(n, s, c) for n, (s, c) in zip(walk, spans)], style=style,
+                          features=feats, durations=durations, sliding_before=before,
+                          sliding_after=after)
+    if poly is not None:
+        out.path_error = path_error(positions, poly.p)
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def path_error(positions: np.ndarray, path) -> float:
+    """Mean distance (m) of the hips' ground track from the path, plus the distance of the
+    final position from the path's end, halved (both matter)."""
+    poly = Polyline(path_polyline(path))
+    track = np.asarray(positions)[:, 0, [0, 2]]
+    d, _ = poly.distance(track)
+    end = float(np.linalg.norm(track[-1] - poly.p[-1]))
+    return float(0.5 * (d.mean() + end))
+
+
+def parse_path(text: str) -> np.ndarray:
+    """'x,z x,z ...' (metres) -> (N, 2) array; ValueError naming the bad point."""
+    pts = []
+    for i, tok in enumerate(text.replace(";", " ").split()):
+        parts = tok.split(",")
+        if len(parts) != 2:
+            raise ValueError(f"path point {i + 1} '{tok}': expected 'x,z' (two numbers "
+                             "separated by a comma, metres)")
+        try:
+            pts.append((float(parts[0]), float(parts[1])))
+        except ValueError:
+            raise ValueError(f"path point {i + 1} '{tok}': expected numbers 'x,z'") from None
+    if len(pts) < 2:
+        raise ValueError(f"a path needs at least two points 'x,z x,z ...', got {len(pts)}")
+    return path_polyline(np.array(pts))
+
+
+__all__ = ["GeneratedMotion", "generate_motion", "sample_clips", "parse_path", "path_error",
+           "Sequence"]
