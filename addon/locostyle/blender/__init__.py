@@ -1,9 +1,136 @@
-"""The Blender layer of LocoStyle (operators, panels, properties); placeholder."""
+"""The Blender layer of LocoStyle: import, characters, crowds, bake, export, panels.
+
+It only calls the Python core (``locostyle.bvh``, ``library``, ``training``,
+``synthesis``, ``export``); nothing of the method is re-implemented here.
+
+Scripting API::
+
+    import locostyle.blender as lsb
+    rigs = lsb.generate(library="styles.lsl", style="proud", count=20, layout="GRID",
+                        seed=1, steps=12)          # -> list of armature objects
+
+Batch: ``blender -b --python-expr "from locostyle.blender import batch; batch.main()" -- ...``
+(see ``batch.py``).
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import bpy
+from bpy.app.handlers import persistent
+
+__all__ = ["register", "unregister", "generate", "import_bvh"]
+
+_registered: list = []
+
+
+def _menu_import(self, context):
+    from .operators import menu_import
+
+    menu_import(self, context)
+
+
+@persistent
+def _on_load_post(_dummy) -> None:
+    """After a .blend is opened, refresh the style list from its library file."""
+    import os
+
+    from . import crowd, operators
+
+    for scene in bpy.data.scenes:
+        settings = getattr(scene, "locostyle", None)
+        if settings is not None and settings.library_path and os.path.isfile(bpy.path.abspath(settings.library_path)):
+            try:
+                operators.refresh_styles(settings, crowd.load_library(settings.library_path))
+            except (OSError, ValueError):
+                settings.library_info = "library file could not be read"
 
 
 def register() -> None:
-    """Register the add-on's Blender classes."""
+    """Register the add-on's classes, scene properties, import menu entry and handler."""
+    from . import operators, panels, properties
+
+    if _registered:
+        return
+    properties.register()
+    for cls in operators.CLASSES + panels.CLASSES:
+        bpy.utils.register_class(cls)
+        _registered.append(cls)
+    bpy.types.TOPBAR_MT_file_import.append(_menu_import)
+    bpy.app.handlers.load_post.append(_on_load_post)
 
 
 def unregister() -> None:
-    """Unregister the add-on's Blender classes."""
+    """Remove everything ``register()`` added; cancel running jobs; forget libraries."""
+    from . import crowd, jobs, properties
+
+    jobs.cancel_all()
+    crowd.forget_libraries()
+    if _on_load_post in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(_on_load_post)
+    try:
+        bpy.types.TOPBAR_MT_file_import.remove(_menu_import)
+    except ValueError:
+        pass
+    for cls in reversed(_registered):
+        if getattr(cls, "is_registered", False):
+            bpy.utils.unregister_class(cls)
+    _registered.clear()
+    properties.unregister()
+
+
+def import_bvh(path: str, as_empties: bool = False, scale: float = 0.01, **kwargs) -> bpy.types.Object:
+    """Import a BVH file with the C reader: an animated armature (or joint empties)."""
+    from . import importer
+
+    return importer.import_file(path, as_empties=as_empties, scale=scale, **kwargs)
+
+
+def generate(library=None, style: str | Sequence = "neutral", count: int = 1, layout: str = "LINE",
+             seed: int = 0, steps: int = 10, spacing: float = 1.5, duration: float = 0.0,
+             curve: bpy.types.Object | str | None = None, area: tuple[float, float] = (10.0, 10.0),
+             time_offset: int = 0, variation: float = 0.0, body: bool = True, bake: bool = True,
+             remove_drivers: bool = False, action: str = "walk", frame_start: int = 1, name: str = "LS",
+             collection: bpy.types.Collection | None = None, motion_source=None, skeleton=None,
+             progress=None) -> list[bpy.types.Object]:
+    """Generate ``count`` characters and return their armature objects.
+
+    library: a path to a library file or a loaded ``locostyle.library.Library``.
+    style: a style name, or a mix ``[(style, weight), ...]`` / ``{style: weight}``.
+    layout: 'LINE', 'GRID', 'RANDOM' (in ``area``) or 'CURVE' (along ``curve``).
+    steps: walk steps per character (or ``duration`` in seconds when > 0).
+    bake: bake to actions with LocoStyle's fast bake; ``remove_drivers`` then deletes
+    the joint empties and constraints.
+    motion_source/skeleton: instead of a library, a callable ``(style, seed, steps) ->
+    (positions (F, 21, 3) metres Y up, frame_time)`` and the skeleton it uses.
+    """
+    from . import crowd
+
+    if motion_source is None:
+        if library is None:
+            raise ValueError("generate() needs library=... (a library file or Library) or a motion_source")
+        lib = crowd.load_library(library) if isinstance(library, (str, bytes)) or hasattr(library, "__fspath__") \
+            else library
+        if isinstance(style, str):
+            lib.check_style(style)
+        motion_source = crowd.library_source(lib, action)
+        skeleton = skeleton or lib.skeleton
+    elif skeleton is None:
+        from types import SimpleNamespace
+
+        from .. import skeleton as sk
+
+        skeleton = SimpleNamespace(joint_names=list(sk.CANONICAL_JOINTS), parents=sk.CANONICAL_PARENTS)
+    if isinstance(style, str):
+        styles = [(style, 1.0)]
+    elif isinstance(style, dict):
+        styles = list(style.items())
+    else:
+        styles = [(s, 1.0) if isinstance(s, str) else (s[0], float(s[1])) for s in style]
+    curve_name = curve.name if isinstance(curve, bpy.types.Object) else curve
+    settings = crowd.CrowdSettings(styles=styles, count=count, steps=steps, duration=duration, seed=seed,
+                                   layout=layout, spacing=spacing, area=tuple(area), curve=curve_name,
+                                   frame_start=frame_start, time_offset=time_offset, variation=variation,
+                                   body=body, bake=bake, remove_drivers=remove_drivers, name=name)
+    characters = crowd.build_crowd(skeleton, motion_source, settings, collection, progress)
+    return [bpy.data.objects[c.armature] for c in characters]

@@ -178,8 +178,10 @@ def rest_from_positions(positions: np.ndarray, names: Sequence[str]) -> np.ndarr
 def build_skeleton_armature(name: str, skeleton, collection=None, heads: np.ndarray | None = None) -> bpy.types.Object:
     """An armature of the library's canonical skeleton (Blender axes); rest heads from
     ``heads`` when given (see ``rest_from_positions``), else a T-pose."""
-    rest, parents = canonical_rest(skeleton)
-    heads = rest if heads is None else np.asarray(heads, dtype=np.float64)
+    if heads is None:
+        heads, parents = canonical_rest(skeleton)
+    else:
+        heads, parents = np.asarray(heads, dtype=np.float64), [int(p) for p in np.asarray(skeleton.parents)]
     names = list(skeleton.joint_names)
     tails = arm.bone_tails(parents, heads)
     refs = canonical_roll_refs(heads, tails, names)

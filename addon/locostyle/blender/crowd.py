@@ -1,0 +1,286 @@
+"""Crowds: layouts (line, grid, random area, along a curve), style mixes, time offsets,
+and the whole generate -> rig -> bake pass.
+
+Motions come from the core (``locostyle.synthesis.generate_motion`` on a
+``locostyle.library.Library``); any other source of canonical positions can be
+passed as ``motion_source`` (used by the tests and benchmarks before a library exists).
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import bpy
+import numpy as np
+
+from . import bake as bake_mod
+from . import rig
+
+LAYOUTS = ("LINE", "GRID", "RANDOM", "CURVE")
+
+# (style, seed, steps) -> (positions (F, 21, 3) metres Y up, frame_time)
+MotionSource = Callable[[str, int, int], tuple[np.ndarray, float]]
+
+_LIBRARIES: dict[tuple[str, float], object] = {}
+
+
+def load_library(path: str):
+    """A ``locostyle.library.Library`` loaded once per file version (kept outside
+    Blender's undo, looked up again by path)."""
+    from .. import library
+
+    path = os.path.abspath(bpy.path.abspath(str(path)))
+    key = (path, os.path.getmtime(path))
+    if key not in _LIBRARIES:
+        for old in [k for k in _LIBRARIES if k[0] == path]:
+            del _LIBRARIES[old]
+        _LIBRARIES[key] = library.Library.load(path)
+    return _LIBRARIES[key]
+
+
+def forget_libraries() -> None:
+    """Drop the cached libraries (on unregister)."""
+    _LIBRARIES.clear()
+
+
+def library_source(lib, action: str = "walk") -> MotionSource:
+    """Motions sampled from a trained library by the core's synthesis."""
+    from .. import synthesis
+
+    def source(style: str, seed: int, steps: int):
+        motion = synthesis.generate_motion(lib, style=style, steps=steps, seed=seed, action=action)
+        return np.asarray(motion.positions, dtype=np.float32), float(motion.frame_time)
+
+    return source
+
+
+# ---------------------------------------------------------------- layouts
+
+def layout_line(count: int, spacing: float) -> list[tuple[tuple[float, float, float], float]]:
+    """Side by side along X, centred, all facing -Y."""
+    return [(((i - (count - 1) / 2) * spacing, 0.0, 0.0), 0.0) for i in range(count)]
+
+
+def layout_grid(count: int, spacing: float) -> list[tuple[tuple[float, float, float], float]]:
+    """Rows of ceil(sqrt(count)) characters, centred on the origin."""
+    cols = max(1, math.ceil(math.sqrt(count)))
+    rows = math.ceil(count / cols)
+    out = []
+    for i in range(count):
+        r, c = divmod(i, cols)
+        out.append((((c - (cols - 1) / 2) * spacing, (r - (rows - 1) / 2) * spacing, 0.0), 0.0))
+    return out
+
+
+def layout_random(count: int, spacing: float, area: tuple[float, float], seed: int
+                  ) -> list[tuple[tuple[float, float, float], float]]:
+    """Random spots in an area (width, depth) centred on the origin, at least
+    ``spacing`` apart when room allows, random headings."""
+    rng = np.random.default_rng(seed)
+    points: list[np.ndarray] = []
+    for _ in range(count):
+        best = None
+        for _attempt in range(30):
+            p = (rng.random(2) - 0.5) * np.asarray(area, dtype=np.float64)
+            d = min((np.linalg.norm(p - q) for q in points), default=np.inf)
+            if best is None or d > best[0]:
+                best = (d, p)
+            if d >= spacing:
+                break
+        points.append(best[1])
+    headings = rng.uniform(-math.pi, math.pi, count)
+    return [((float(p[0]), float(p[1]), 0.0), float(h)) for p, h in zip(points, headings)]
+
+
+def curve_points(curve: bpy.types.Object) -> np.ndarray:
+    """(N, 3) world points along an evaluated curve object."""
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = curve.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    try:
+        co = np.empty(len(mesh.vertices) * 3, dtype=np.float64)
+        mesh.vertices.foreach_get("co", co)
+        co = co.reshape(-1, 3)
+        # order the vertices along the edges (a curve's mesh is a chain)
+        if len(mesh.edges):
+            order = _chain_order(len(mesh.vertices), [tuple(e.vertices) for e in mesh.edges])
+            co = co[order]
+    finally:
+        evaluated.to_mesh_clear()
+    mw = np.array(curve.matrix_world)
+    return co @ mw[:3, :3].T + mw[:3, 3]
+
+
+def _chain_order(n: int, edges: Sequence[tuple[int, int]]) -> list[int]:
+    neighbours: list[list[int]] = [[] for _ in range(n)]
+    for a, b in edges:
+        neighbours[a].append(b)
+        neighbours[b].append(a)
+    start = next((i for i in range(n) if len(neighbours[i]) == 1), 0)
+    order, seen = [start], {start}
+    while True:
+        nxt = [k for k in neighbours[order[-1]] if k not in seen]
+        if not nxt:
+            break
+        order.append(nxt[0])
+        seen.add(nxt[0])
+    return order
+
+
+def layout_curve(count: int, spacing: float, curve: bpy.types.Object
+                 ) -> list[tuple[tuple[float, float, float], float]]:
+    """Characters along a curve, ``spacing`` apart (squeezed to fit its length),
+    each facing along the curve's tangent."""
+    pts = curve_points(curve)
+    if len(pts) < 2:
+        raise ValueError(f"curve '{curve.name}' has fewer than two points")
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    total = float(arc[-1])
+    step = spacing if count < 2 or spacing * (count - 1) <= total else total / (count - 1)
+    out = []
+    for i in range(count):
+        s = min(i * step, total)
+        k = int(np.clip(np.searchsorted(arc, s, side="right") - 1, 0, len(seg) - 1))
+        t = (s - arc[k]) / max(seg[k], 1e-12)
+        p = pts[k] + (pts[k + 1] - pts[k]) * t
+        tangent = pts[k + 1] - pts[k]
+        heading = math.atan2(tangent[0], -tangent[1])  # rotate -Y (our forward) onto the tangent
+        out.append(((float(p[0]), float(p[1]), float(p[2])), heading))
+    return out
+
+
+def layout(kind: str, count: int, spacing: float = 1.5, seed: int = 0, area: tuple[float, float] = (10.0, 10.0),
+           curve: bpy.types.Object | None = None) -> list[tuple[tuple[float, float, float], float]]:
+    """Placements (location, heading about Z) for ``count`` characters."""
+    kind = kind.upper()
+    if kind == "LINE":
+        return layout_line(count, spacing)
+    if kind == "GRID":
+        return layout_grid(count, spacing)
+    if kind == "RANDOM":
+        return layout_random(count, spacing, area, seed)
+    if kind == "CURVE":
+        if curve is None or curve.type != 'CURVE':
+            raise ValueError("layout 'CURVE' needs a curve object (select one or pass curve=...)")
+        return layout_curve(count, spacing, curve)
+    raise ValueError(f"unknown layout '{kind}'; expected one of {LAYOUTS}")
+
+
+# ---------------------------------------------------------------- motions
+
+def face_forward(positions: np.ndarray) -> np.ndarray:
+    """Move a motion (F, 21, 3, Y up) so it starts with the hips over the origin,
+    facing +Z (the placement then decides where it goes)."""
+    from .. import skeleton as sk
+
+    pos = np.asarray(positions, dtype=np.float64).copy()
+    first = pos[0]
+    across = (first[sk.UPPER_LEG_L] - first[sk.UPPER_LEG_R]) + (first[sk.UPPER_ARM_L] - first[sk.UPPER_ARM_R])
+    heading = math.atan2(-across[2], across[0])
+    c, s = math.cos(-heading), math.sin(-heading)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    pos[..., 0] -= first[sk.HIPS, 0]
+    pos[..., 2] -= first[sk.HIPS, 2]
+    return (pos @ rot.T).astype(np.float32)
+
+
+def pick_styles(styles: Sequence[tuple[str, float]], count: int, seed: int) -> list[str]:
+    """One style per character drawn from a weighted mix (deterministic per seed);
+    with proportional counts so small crowds still follow the weights."""
+    names = [s for s, w in styles if w > 0]
+    weights = np.array([w for _, w in styles if w > 0], dtype=np.float64)
+    if not names:
+        raise ValueError("the style mix is empty (give at least one style with a positive weight)")
+    weights /= weights.sum()
+    counts = np.floor(weights * count).astype(int)
+    rest = count - counts.sum()
+    order = np.argsort(-(weights * count - counts))
+    counts[order[:rest]] += 1
+    picked = [n for n, c in zip(names, counts) for _ in range(c)]
+    np.random.default_rng(seed).shuffle(picked)
+    return picked
+
+
+@dataclass
+class CrowdSettings:
+    """What a crowd is made of (the scripting API and the panels fill this)."""
+    styles: list[tuple[str, float]] = field(default_factory=lambda: [("neutral", 1.0)])
+    count: int = 1
+    steps: int = 10
+    duration: float = 0.0            # seconds; 0 = use steps
+    seed: int = 0
+    layout: str = "LINE"
+    spacing: float = 1.5
+    area: tuple[float, float] = (10.0, 10.0)
+    curve: str | None = None         # curve object name
+    frame_start: int = 1
+    time_offset: int = 0             # max random start delay in frames
+    variation: float = 0.0           # +- relative height variation
+    body: bool = True
+    bake: bool = True
+    remove_drivers: bool = False
+    name: str = "LS"
+
+
+def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collection=None,
+                progress: Callable[[str, float], None] | None = None) -> list[rig.Character]:
+    """Generate, place, rig and (optionally) bake ``settings.count`` characters.
+
+    Returns the characters (object names); the scene's frame range and rate cover
+    the crowd."""
+    scene = bpy.context.scene
+    if collection is None:
+        collection = bpy.data.collections.new(settings.name)
+        scene.collection.children.link(collection)
+    curve = bpy.data.objects.get(settings.curve) if settings.curve else None
+    places = layout(settings.layout, settings.count, settings.spacing, settings.seed, settings.area, curve)
+    styles = pick_styles(settings.styles, settings.count, settings.seed)
+    rng = np.random.default_rng(settings.seed + 7919)
+    steps = settings.steps
+    characters, frame_time, last = [], None, settings.frame_start
+    for i, ((loc, heading), style) in enumerate(zip(places, styles)):
+        if progress:
+            progress(f"generating {i + 1}/{settings.count}", i / max(settings.count, 1))
+        if settings.duration > 0:  # about two steps per second, trimmed below
+            steps = max(1, math.ceil(settings.duration / 0.5) + 1)
+        positions, ft = source(style, settings.seed + i, steps)
+        frame_time = frame_time or ft
+        if settings.duration > 0:
+            positions = positions[: max(2, int(round(settings.duration / ft)) + 1)]
+        positions = face_forward(positions)
+        start = settings.frame_start + (int(rng.integers(0, settings.time_offset + 1)) if settings.time_offset else 0)
+        character = rig.create_character(f"{settings.name}_{i + 1:03d}_{style}", skeleton, positions,
+                                         frame_start=start, location=loc, heading=heading,
+                                         collection=collection, body=settings.body)
+        root = bpy.data.objects[character.root]
+        root["locostyle_style"] = style
+        if settings.variation > 0:
+            root.scale = (1.0 + float(rng.uniform(-settings.variation, settings.variation)),) * 3
+        characters.append(character)
+        last = max(last, start + len(positions) - 1)
+    if frame_time:
+        from .importer import set_scene_timing
+
+        set_scene_timing(scene, frame_time, last - settings.frame_start + 1, settings.frame_start)
+    if settings.bake and characters:
+        bake_characters(characters, settings.frame_start, last, settings.remove_drivers, progress)
+    return characters
+
+
+def bake_characters(characters: Sequence[rig.Character], frame_start: int, frame_end: int,
+                    remove_drivers: bool = False, progress: Callable[[str, float], None] | None = None) -> list:
+    """Bake all characters in one pass over the frames; optionally delete their empties."""
+    objects = [bpy.data.objects[c.armature] for c in characters]
+    t0 = time.perf_counter()
+    actions = bake_mod.bake_armatures(objects, frame_start, frame_end, remove_constraints=remove_drivers,
+                                      progress=(lambda f: progress("baking", f)) if progress else None)
+    if remove_drivers:
+        for c in characters:
+            rig.remove_drivers(c)
+    if progress:
+        progress(f"baked {len(objects)} characters in {time.perf_counter() - t0:.1f} s", 1.0)
+    return actions
