@@ -13,8 +13,10 @@ A source skeleton is mapped by joint names:
 - a user map: a dict or a JSON file ``{"Hips": "pelvis", "Spine": "spine_01", ...}``
   (canonical name -> source joint name; every canonical joint must be given).
 
-``map_motion(motion)`` picks the built-in map automatically (the first one that
-maps all 21 joints). A skeleton that no map covers raises ``ValueError`` naming
+``map_motion(motion)`` picks the built-in map automatically: among those that map all
+21 joints, the one whose joints best follow the canonical hierarchy (fewest source
+bones between each joint and its canonical parent; Mixamo names also satisfy the CMU
+map, but there the shoulders hang from Spine2, not Spine1). A skeleton that no map covers raises ``ValueError`` naming
 the missing canonical joints.
 """
 from __future__ import annotations
@@ -124,22 +126,43 @@ def _missing(indices: np.ndarray) -> list:
     return [CANONICAL_JOINTS[i] for i in np.flatnonzero(indices < 0)]
 
 
-def map_joint_names(joint_names: Sequence[str], mapping: MappingSpec = None) -> np.ndarray:
+def hierarchy_cost(parents: Sequence[int], indices: np.ndarray) -> int:
+    """How well a mapping follows the canonical hierarchy: the number of source bones
+    between each mapped joint and its mapped canonical parent, summed (a joint that is
+    not a descendant of its canonical parent's joint costs 1000)."""
+    parents = list(parents)
+    cost = 0
+    for c in range(1, N_JOINTS):
+        j, target, hops = int(indices[c]), int(indices[CANONICAL_PARENTS[c]]), 0
+        while j >= 0 and j != target and hops <= len(parents):
+            j = parents[j]
+            hops += 1
+        cost += hops if j == target else 1000
+    return cost
+
+
+def map_joint_names(joint_names: Sequence[str], mapping: MappingSpec = None,
+                    parents: Sequence[int] | None = None) -> np.ndarray:
     """21 indices into joint_names, in canonical order.
 
-    mapping: None (automatic: the first built-in map that covers every joint),
+    mapping: None (automatic: among the built-in maps that cover every joint, the one
+    that best follows the canonical hierarchy when parents are given, else the first),
     a built-in map name ("mocap", "cmu", "mixamo"), a path to a JSON map file,
     or a dict {canonical: source name}. Raises ValueError listing the missing
     canonical joints when the skeleton cannot be mapped."""
     names = list(joint_names)
     if mapping is None:
-        best = None
+        best, complete = None, []
         for key in AUTO_ORDER:
             idx = _resolve(names, BUILTIN_MAPS[key])
             if (idx >= 0).all():
-                return idx
+                if parents is None:
+                    return idx
+                complete.append((hierarchy_cost(parents, idx), len(complete), idx))
             if best is None or (idx >= 0).sum() > (best[1] >= 0).sum():
                 best = (key, idx)
+        if complete:
+            return min(complete, key=lambda t: (t[0], t[1]))[2]
         raise ValueError(
             "cannot map this skeleton onto the 21 canonical joints: missing "
             f"{_missing(best[1])} (closest built-in map: '{best[0]}'; built-in maps: "
@@ -169,7 +192,7 @@ def map_joint_names(joint_names: Sequence[str], mapping: MappingSpec = None) -> 
 
 def map_motion(motion, mapping: MappingSpec = None) -> np.ndarray:
     """21 indices into motion.joint_names, in canonical order (see map_joint_names)."""
-    return map_joint_names(motion.joint_names, mapping)
+    return map_joint_names(motion.joint_names, mapping, motion.parents)
 
 
 def rest_positions(parents: Sequence[int], offsets: np.ndarray) -> np.ndarray:
