@@ -1,0 +1,204 @@
+"""Benchmark of the neural core, side by side with the PyTorch peer, both on 1 thread.
+
+    /usr/bin/python3 bench/run.py [--quick] [--json FILE] [--no-peer]
+
+Ours runs in this process through locostyle.nn; the peer (bench/peer_torch.py) runs in a
+child process with the same shapes (the paper's) and synthetic data.  The peer gets glibc
+malloc settings that stop it returning memory to the OS every step (without them it is
+2-4x slower on this VM, see docs/field-notes); ours allocates its buffers once per call
+anyway.  A plain sgemm (numpy on the same OpenBLAS) gives the machine's ceiling.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy loads OpenBLAS
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "addon"))
+
+from locostyle import nn  # noqa: E402
+
+WINDOW, CHANNELS, FILTERS, KERNEL = 60, 66, 256, 25
+TIME, INPUT_DIM, HIDDEN, LATENT = 30, 30 * 256, (512, 256, 128), 32
+PAPER_CLIPS, PAPER_EPOCHS = 749, 300
+PEER_ENV = {"MALLOC_MMAP_THRESHOLD_": str(1 << 32), "MALLOC_TRIM_THRESHOLD_": str(1 << 36),
+            "MALLOC_TOP_PAD_": str(1 << 28)}
+
+
+def vae_flop_per_sample(style: bool) -> float:
+    """FLOP of one training sample: forward (2 per MAC) + backward (input and weight grads,
+    no input grad for the first layer), plus the Gram forward/backward for the CVAE."""
+    enc = [INPUT_DIM, *HIDDEN]
+    dec = [LATENT, *HIDDEN[::-1], INPUT_DIM]
+    macs = sum(a * b for a, b in zip(enc[:-1], enc[1:])) + 2 * HIDDEN[-1] * LATENT
+    macs += sum(a * b for a, b in zip(dec[:-1], dec[1:]))
+    flop = 2 * macs * 3 - 2 * INPUT_DIM * HIDDEN[0]
+    if style:
+        flop += 3 * 2 * TIME * FILTERS * FILTERS
+    return float(flop)
+
+
+def convae_flop_per_clip() -> float:
+    conv = 2.0 * WINDOW * CHANNELS * FILTERS * KERNEL  # one conv layer's forward
+    return 5 * conv  # enc fwd + weight grad, dec fwd + weight grad + input grad
+
+
+def sample_flop_per_clip() -> float:
+    dec = [LATENT, *HIDDEN[::-1], INPUT_DIM]
+    return 2.0 * sum(a * b for a, b in zip(dec[:-1], dec[1:])) + 2.0 * WINDOW * CHANNELS * FILTERS * KERNEL
+
+
+def best_of(fn, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def bench_cvae(batch: int, n: int, epochs: int, style: bool = True) -> float:
+    rng = np.random.default_rng(0)
+    x = (rng.standard_normal((n, INPUT_DIM), dtype=np.float32) * 0.5)
+    v = nn.VAE(INPUT_DIM, HIDDEN, LATENT, seed=0)
+    target = nn.gram_mean(rng.standard_normal((4, TIME, FILTERS), dtype=np.float32)) if style else None
+    st = nn.StyleTarget(gram=target, alpha=200.0) if style else None
+    v.train(x[: batch * 2], epochs=1, batch_size=batch, learning_rate=1e-4, style=st)  # warm-up
+    t0 = time.perf_counter()
+    v.train(x, epochs=epochs, batch_size=batch, learning_rate=1e-4, style=st, threads=1)
+    return n * epochs / (time.perf_counter() - t0)
+
+
+def bench_convae(batch: int, n: int, epochs: int) -> float:
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((n, WINDOW, CHANNELS), dtype=np.float32)
+    m = nn.ConvAE(CHANNELS, FILTERS, KERNEL, WINDOW, 0.25, seed=0)
+    m.train(x[: batch * 2], epochs=1, batch_size=batch, learning_rate=1e-5)  # warm-up
+    t0 = time.perf_counter()
+    m.train(x, epochs=epochs, batch_size=batch, learning_rate=1e-5, threads=1)
+    return n * epochs / (time.perf_counter() - t0)
+
+
+def bench_sample(n: int, repeats: int) -> float:
+    v = nn.VAE(INPUT_DIM, HIDDEN, LATENT, seed=0)
+    m = nn.ConvAE(CHANNELS, FILTERS, KERNEL, WINDOW, 0.25, seed=0)
+    feat = np.empty((n, INPUT_DIM), np.float32)
+    out = np.empty((n, WINDOW, CHANNELS), np.float32)
+
+    def run():
+        v.sample(n, seed=1, out=feat)
+        m.decode(feat.reshape(n, TIME, FILTERS), out=out)
+
+    run()
+    return best_of(run, repeats)
+
+
+def bench_sgemm(n: int = 1024, repeats: int = 5) -> float:
+    a = np.random.default_rng(0).standard_normal((n, n), dtype=np.float32)
+    b = a.T.copy()
+    a @ b
+    dt = best_of(lambda: a @ b, repeats)
+    return 2.0 * n ** 3 / dt / 1e9
+
+
+def guarded(name: str, fn, notes: list):
+    try:
+        return fn()
+    except ValueError as exc:  # a native function still missing
+        notes.append(f"{name}: {exc}")
+        return None
+
+
+def run_ours(quick: bool) -> tuple:
+    notes: list = []
+    k = 1 if quick else 3
+    r = {}
+    r["cvae_train_b32_samples_per_s"] = guarded("cvae b32", lambda: bench_cvae(32, 256 if quick else 749, k), notes)
+    r["cvae_train_b128_samples_per_s"] = guarded("cvae b128", lambda: bench_cvae(128, 512 if quick else 1024, k), notes)
+    r["vae_train_b32_samples_per_s"] = guarded("vae b32", lambda: bench_cvae(32, 256 if quick else 749, k, False), notes)
+    r["convae_train_b64_clips_per_s"] = guarded("convae b64", lambda: bench_convae(64, 128 if quick else 512, k), notes)
+    r["sample_1000_s"] = guarded("sample", lambda: bench_sample(1000, 1 if quick else 3), notes)
+    r["sgemm_gflops"] = bench_sgemm()
+    c = r["cvae_train_b32_samples_per_s"]
+    r["cvae_gflops"] = c * vae_flop_per_sample(True) / 1e9 if c else None
+    a = r["convae_train_b64_clips_per_s"]
+    r["convae_gflops"] = a * convae_flop_per_clip() / 1e9 if a else None
+    r["paper_workload_s"] = PAPER_CLIPS * PAPER_EPOCHS / c if c else None
+    return r, notes
+
+
+def run_peer(quick: bool) -> dict:
+    cmd = [sys.executable, str(ROOT / "bench" / "peer_torch.py")] + (["--quick"] if quick else [])
+    env = dict(os.environ, **PEER_ENV)
+    try:
+        out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env).stdout
+        return json.loads(out)
+    except (OSError, subprocess.CalledProcessError, json.JSONDecodeError) as exc:
+        print(f"peer failed: {exc}", file=sys.stderr)
+        return {}
+
+
+def fmt(v, unit=""):
+    if v is None:
+        return "-"
+    return f"{v:,.3f}{unit}" if v < 10 else f"{v:,.0f}{unit}"
+
+
+def table(r: dict) -> str:
+    rows = [
+        ("CVAE train b32 (samples/s)", "cvae_train_b32_samples_per_s", True, ">= 2.5x"),
+        ("CVAE train b128 (samples/s)", "cvae_train_b128_samples_per_s", True, ""),
+        ("VAE train b32 (samples/s)", "vae_train_b32_samples_per_s", True, ""),
+        ("ConvAE train b64 (clips/s)", "convae_train_b64_clips_per_s", True, ">= 1.0x"),
+        ("sample 1000 clips (s)", "sample_1000_s", False, ">= 1.3x"),
+        ("paper workload 749x300 b32 (s)", "paper_workload_s", False, "< 120 s"),
+        ("sgemm 1024^3 (GFLOP/s)", "sgemm_gflops", True, ""),
+    ]
+    lines = [f"{'work':34s} {'ours':>10s} {'peer':>10s} {'ratio':>7s}  goal", "-" * 72]
+    for label, key, higher, goal in rows:
+        ours, peer = r.get(key), r.get("peer_" + key)
+        ratio = None
+        if ours and peer:
+            ratio = ours / peer if higher else peer / ours
+        lines.append(f"{label:34s} {fmt(ours):>10s} {fmt(peer):>10s} {fmt(ratio, 'x'):>7s}  {goal}")
+    lines.append(f"{'CVAE GFLOP/s (ours)':34s} {fmt(r.get('cvae_gflops')):>10s}")
+    lines.append(f"{'ConvAE GFLOP/s (ours)':34s} {fmt(r.get('convae_gflops')):>10s}")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description="LocoStyle neural core vs the PyTorch peer (1 thread)")
+    ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run, noisier)")
+    ap.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+    ap.add_argument("--no-peer", action="store_true", help="skip the PyTorch peer")
+    args = ap.parse_args()
+    t0 = time.time()
+    ours, notes = run_ours(args.quick)
+    peer = {} if args.no_peer else run_peer(args.quick)
+    r = {**ours, **peer}
+    r["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}"
+    r["quick"] = args.quick
+    r["elapsed_s"] = time.time() - t0
+    if notes:
+        r["notes"] = notes
+    print(table(r))
+    for n in notes:
+        print("note:", n)
+    print(f"machine: {r['machine']} (1-minute load average at the end), {r['elapsed_s']:.0f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(r, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
