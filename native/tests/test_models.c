@@ -5,6 +5,7 @@
  * un-pool + convolution, training). */
 #include "test.h"
 #include "ls_nn.h"
+#include "../src/nn_convae.h"
 #include "../src/nn_layers.h"
 
 #include <stdlib.h>
@@ -279,6 +280,180 @@ static void test_cvae_moves_gram_toward_target(void)
     ls_vae_free(styled);
 }
 
+
+/* ---- ConvAE ---- */
+
+static ls_convae_config tiny_convae_config(void)
+{
+    ls_convae_config c;
+    ls_convae_config_default(&c);
+    c.channels = 3;
+    c.filters = 4;
+    c.kernel = 5;
+    c.window = 8;
+    c.dropout = 0.25f;
+    return c;
+}
+
+/* Smooth toy windows: sums of two sinusoids per channel, random phases. */
+static float *toy_windows(int n, int T, int C, uint64_t seed)
+{
+    ls_rng r;
+    ls_rng_seed(&r, seed);
+    float *x = malloc(sizeof(float) * (size_t)n * T * C);
+    for (int i = 0; i < n; i++) {
+        float ph = 6.2831853f * ls_rng_uniform(&r), amp = 0.5f + ls_rng_uniform(&r);
+        for (int t = 0; t < T; t++)
+            for (int c = 0; c < C; c++)
+                x[((size_t)i * T + t) * C + c] =
+                    amp * sinf(0.4f * t + ph + c) + 0.3f * cosf(0.9f * t * (c + 1) + ph);
+    }
+    return x;
+}
+
+static void test_convae_matches_plain_layers(void)
+{
+    ls_convae_config c = tiny_convae_config();
+    ls_convae *m = NULL;
+    ls_error err;
+    CHECK(ls_convae_create(&m, &c, 3, &err) == LS_OK);
+    if (!m) return;
+    int B = 2, T = 8, C = 3, F = 4, K = 5, S = 4;
+    CHECK(ls_convae_num_params(m) == (size_t)(F * K * C + F + C * K * F + C));
+    float *p = ls_convae_params(m);
+    ls_rng r;
+    ls_rng_seed(&r, 1);
+    for (int i = F * K * C; i < F * K * C + F; i++) p[i] = 0.1f * ls_rng_normal(&r);
+    for (size_t i = ls_convae_num_params(m) - C; i < ls_convae_num_params(m); i++)
+        p[i] = 0.1f * ls_rng_normal(&r);
+    float *x = toy_windows(B, T, C, 2);
+    float y[2 * 4 * 4], xr[2 * 8 * 3];
+    CHECK(ls_convae_encode(m, x, B, y, 1, &err) == LS_OK);
+    CHECK(ls_convae_decode(m, y, B, xr, 1, &err) == LS_OK);
+    /* reference: conv + ReLU + max pool; repeat + conv with the plain layers */
+    float h[2 * 8 * 4], cols[2 * 8 * 5 * 4], yr[2 * 4 * 4], u[2 * 8 * 4], xo[2 * 8 * 3];
+    uint8_t arg[2 * 4 * 4];
+    ls_conv1d_forward(h, cols, x, p, p + F * K * C, B, T, C, F, K);
+    ls_relu_forward(h, h, sizeof h / sizeof h[0]);
+    ls_maxpool2_forward(yr, arg, h, B, T, F);
+    for (int i = 0; i < B * S * F; i++) CHECK_NEAR(y[i], yr[i], 1e-5);
+    ls_unpool_repeat_forward(u, y, B, S, F, 1.0f);
+    ls_conv1d_forward(xo, cols, u, p + F * K * C + F, p + F * K * C + F + C * K * F, B, T, F, C, K);
+    for (int i = 0; i < B * T * C; i++) CHECK_NEAR(xr[i], xo[i], 1e-5);
+    /* Holden's scheme synthesises with the repeat halved */
+    ls_convae_set_holden_unpool(m, 1);
+    CHECK(ls_convae_decode(m, y, B, xr, 1, &err) == LS_OK);
+    ls_unpool_repeat_forward(u, y, B, S, F, 0.5f);
+    ls_conv1d_forward(xo, cols, u, p + F * K * C + F, p + F * K * C + F + C * K * F, B, T, F, C, K);
+    for (int i = 0; i < B * T * C; i++) CHECK_NEAR(xr[i], xo[i], 1e-5);
+    free(x);
+    ls_convae_free(m);
+}
+
+static void check_convae_gradient(int holden, int kernel)
+{
+    ls_convae_config c = tiny_convae_config();
+    c.kernel = kernel;
+    ls_convae *m = NULL;
+    ls_error err;
+    CHECK(ls_convae_create(&m, &c, 4, &err) == LS_OK);
+    if (!m) return;
+    ls_convae_set_holden_unpool(m, holden);
+    int B = 3;
+    float *x = toy_windows(B, c.window, c.channels, 5);
+    size_t np = ls_convae_num_params(m);
+    float *p = ls_convae_params(m), *g = malloc(sizeof(float) * np);
+    /* positive encoder biases keep most ReLUs active, away from the kink */
+    for (int f = 0; f < c.filters; f++) p[(size_t)c.filters * c.kernel * c.channels + f] = 0.5f;
+    ls_convae_loss_grad(m, x, B, g);
+    int bad = 0;
+    for (size_t i = 0; i < np; i++) {
+        float old = p[i], h = 1e-3f;
+        p[i] = old + h;
+        double lp = ls_convae_loss_grad(m, x, B, NULL);
+        p[i] = old - h;
+        double lm = ls_convae_loss_grad(m, x, B, NULL);
+        p[i] = old;
+        double num = (lp - lm) / (2.0 * h), a = g[i];
+        if (!(fabs(num - a) <= 5e-3 + 2e-2 * fmax(fabs(a), fabs(num)))) {
+            if (bad < 3) {
+                char msg[160];
+                snprintf(msg, sizeof msg, "convae holden=%d k=%d param %zu: analytic %.6g numeric %.6g",
+                         holden, kernel, i, a, num);
+                ls_test_fail(__FILE__, __LINE__, msg);
+            }
+            bad++;
+        }
+    }
+    CHECK(bad == 0);
+    free(g);
+    free(x);
+    ls_convae_free(m);
+}
+
+static void test_convae_loss_gradient(void)
+{
+    check_convae_gradient(0, 5);
+    check_convae_gradient(0, 3);
+    check_convae_gradient(0, 7);
+    check_convae_gradient(1, 5);
+}
+
+static void test_convae_training(void)
+{
+    ls_convae_config c = tiny_convae_config();
+    c.filters = 8;
+    ls_convae *a = NULL, *b = NULL;
+    ls_error err;
+    CHECK(ls_convae_create(&a, &c, 1, &err) == LS_OK);
+    CHECK(ls_convae_create(&b, &c, 1, &err) == LS_OK);
+    if (!a || !b) return;
+    int n = 40;
+    float *x = toy_windows(n, c.window, c.channels, 6);
+    ls_train_config tc;
+    ls_train_config_default(&tc);
+    tc.epochs = 30;
+    tc.batch_size = 16;
+    tc.learning_rate = 1e-2f;
+    tc.weight_decay_l1 = 1e-4f;
+    float h[30];
+    recorder rec = {0};
+    CHECK(ls_convae_train(a, x, n, &tc, record_progress, &rec, h, &err) == LS_OK);
+    CHECK(rec.calls == 30 * 3 && rec.end_calls == 30 && rec.last_n == 1);
+    CHECK(h[29] < 0.3f * h[0]);
+    CHECK(ls_convae_train(b, x, n, &tc, NULL, NULL, NULL, &err) == LS_OK);
+    size_t np = ls_convae_num_params(a);
+    CHECK(memcmp(ls_convae_params(a), ls_convae_params(b), sizeof(float) * np) == 0);
+    /* cancel keeps the weights of the last completed step */
+    float *copy = malloc(sizeof(float) * np);
+    recorder rc2 = {0, 0, 4, np, ls_convae_params(a), copy, {0}, 0};
+    CHECK(ls_convae_train(a, x, n, &tc, record_progress, &rc2, NULL, &err) == LS_ERR_CANCELLED);
+    CHECK(rc2.calls == 4);
+    CHECK(memcmp(copy, ls_convae_params(a), sizeof(float) * np) == 0);
+    /* divergence is detected and the last good weights kept */
+    tc.learning_rate = 1e37f;
+    rc2.cancel_at = 0;
+    CHECK(ls_convae_train(a, x, n, &tc, record_progress, &rc2, NULL, &err) == LS_ERR_NUMERIC);
+    CHECK(memcmp(copy, ls_convae_params(a), sizeof(float) * np) == 0);
+    /* bad arguments */
+    ls_convae_config bad = c;
+    ls_convae *z = NULL;
+    bad.kernel = 4;
+    CHECK(ls_convae_create(&z, &bad, 1, &err) == LS_ERR_VALUE && z == NULL);
+    CHECK(strstr(err.message, "kernel") != NULL);
+    bad = c;
+    bad.window = 7;
+    CHECK(ls_convae_create(&z, &bad, 1, &err) == LS_ERR_VALUE);
+    x[5] = INFINITY;
+    tc.learning_rate = 1e-3f;
+    CHECK(ls_convae_train(b, x, n, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "frame 1, channel 2") != NULL);
+    free(copy);
+    free(x);
+    ls_convae_free(a);
+    ls_convae_free(b);
+}
+
 void tests_models(void)
 {
     ls_set_threads(1);
@@ -287,4 +462,7 @@ void tests_models(void)
     LS_TEST(test_vae_training_lowers_loss_and_repeats);
     LS_TEST(test_vae_cancel_and_nan_keep_last_weights);
     LS_TEST(test_cvae_moves_gram_toward_target);
+    LS_TEST(test_convae_matches_plain_layers);
+    LS_TEST(test_convae_loss_gradient);
+    LS_TEST(test_convae_training);
 }

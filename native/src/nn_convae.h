@@ -1,0 +1,17 @@
+/* nn_convae.h - internal hooks of the convolutional autoencoder (tests and
+ * the C benchmark; not public API). */
+#ifndef LS_NN_CONVAE_H
+#define LS_NN_CONVAE_H
+
+#include "ls_nn.h"
+
+/* on != 0: train with Holden's un-pooling (each pooled value to one random
+ * slot of its pair) and synthesise with the repeat halved; 0 (default):
+ * nearest-neighbour repeat in both, polyphase decoder. */
+void ls_convae_set_holden_unpool(ls_convae *m, int on);
+
+/* Reconstruction loss of x[B, window, channels] without dropout and its
+ * gradient w.r.t. all parameters (grads may be NULL).  NaN if out of memory. */
+double ls_convae_loss_grad(ls_convae *m, const float *x, int B, float *grads);
+
+#endif
