@@ -1,0 +1,369 @@
+"""The command line: ``python3 -m locostyle <command> ...`` (PYTHONPATH=addon or installed).
+
+Commands (other tools rely on these names):
+
+  train      --data DIR_OR_FILES... [--action walk] [--style-filter normal]
+             [--epochs-ae N] [--epochs N] --out LIB
+  add-style  LIB --name NAME --examples FILE.bvh [FILE.bvh ...] [--alpha A] [--epochs N]
+  sample     LIB --style NAME --steps N --count K --seed S --out DIR
+             [--path "x,z x,z ..."] [--positions]
+  info       LIB
+  segment    FILE.bvh
+  evaluate   DIR --reference FILES...
+
+Exit codes: 0 success, 1 an error (the message names the file or value), 2 bad
+arguments (argparse), 130 cancelled with Ctrl-C (a library being written is left as
+it was).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import List, Optional
+
+EXIT_ERROR = 1
+EXIT_CANCELLED = 130
+
+
+class CLIError(Exception):
+    """A user-facing error: printed without a traceback, exit code 1."""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got '{text}'") from None
+    if not v >= 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {v}")
+    return v
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got '{text}'") from None
+
+
+class _ProgressPrinter:
+    """Prints training progress to stderr (one line per stage step, at most ~2 per second)."""
+
+    def __init__(self, quiet: bool = False):
+        self.quiet = quiet
+        self.last = 0.0
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, stage: str, fraction: float, message: str) -> bool:
+        if self.quiet:
+            return False
+        now = time.perf_counter()
+        final = "done" in message
+        if final or now - self.last >= 0.5:
+            self.last = now
+            end = "\n" if (final or not self.tty) else "\r"
+            sys.stderr.write(message.ljust(100)[:160] + end)
+            sys.stderr.flush()
+        return False
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python3 -m locostyle",
+        description="LocoStyle: learn stylistic locomotion from BVH files (Du et al. 2019 CVAE) "
+                    "and generate new walks as BVH.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    t = sub.add_parser("train", help="train a neutral style library from BVH files",
+                       description="Train a neutral style library: conv autoencoder, one VAE per "
+                                   "motion primitive, durations and the motion graph.")
+    t.add_argument("--data", nargs="+", required=True, metavar="DIR_OR_FILE",
+                   help="BVH files and/or folders of BVH files")
+    t.add_argument("--action", default="walk", choices=["walk", "run"],
+                   help="which action to learn (default walk)")
+    t.add_argument("--style-filter", default="normal", metavar="STYLE",
+                   help="keep only files of this style (mocap naming dataset-2_{content}_{style}_"
+                        "{id}.bvh; default normal; '' keeps all)")
+    t.add_argument("--epochs-ae", type=_positive_int, metavar="N",
+                   help="autoencoder epochs (default: from the preset)")
+    t.add_argument("--epochs", type=_positive_int, metavar="N",
+                   help="VAE epochs per primitive (default: from the preset)")
+    t.add_argument("--preset", choices=["paper", "fast", "tiny"], default="paper",
+                   help="sizes and schedule: paper (Du et al. 2019), fast (paper sizes, "
+                        "a shorter schedule), tiny (seconds; for tests)")
+    t.add_argument("--threads", type=_positive_int, default=1, help="BLAS threads (default 1)")
+    t.add_argument("--seed", type=_int, default=0, help="random seed (default 0)")
+    t.add_argument("--out", required=True, metavar="LIB", help="library file to write")
+    t.add_argument("--quiet", action="store_true", help="no progress output")
+
+    a = sub.add_parser("add-style", help="add a style to a library from example BVH files",
+                       description="Learn a style from one or a few example files: one CVAE per "
+                                   "primitive; the rest of the library is not retrained.")
+    a.add_argument("library", metavar="LIB")
+    a.add_argument("--name", required=True, help="style name")
+    a.add_argument("--examples", nargs="+", required=True, metavar="FILE.bvh",
+                   help="example BVH file(s) of the style")
+    a.add_argument("--alpha", type=_nonneg_float, help="style loss weight (default: the library's)")
+    a.add_argument("--epochs", type=_positive_int, help="CVAE epochs (default: the library's)")
+    a.add_argument("--threads", type=_positive_int, default=None, help="BLAS threads")
+    a.add_argument("--quiet", action="store_true", help="no progress output")
+
+    s = sub.add_parser("sample", help="generate walks as BVH files",
+                       description="Generate K motions of a style: a walk through the motion "
+                                   "graph from standing to standing (N steps or along a path).")
+    s.add_argument("library", metavar="LIB")
+    s.add_argument("--style", default="neutral", help="style name (default neutral)")
+    s.add_argument("--steps", type=_positive_int, default=10,
+                   help="primitives per walk, standing to standing (default 10; ignored with --path)")
+    s.add_argument("--count", type=_positive_int, default=1, help="number of motions (default 1)")
+    s.add_argument("--seed", type=_int, default=0, help="random seed (default 0)")
+    s.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    s.add_argument("--path", metavar='"x,z x,z ..."',
+                   help="follow this ground path (metres, at least two points)")
+    s.add_argument("--candidates", type=_positive_int, default=None,
+                   help="samples drawn per step along a path (default 300)")
+    s.add_argument("--positions", action="store_true",
+                   help="also write an .npz of world joint positions per motion")
+    s.add_argument("--action", default=None, help="action (default: the library's first)")
+    s.add_argument("--units", choices=["cm", "m", "mm"], default="cm", help="BVH units (default cm)")
+    s.add_argument("--no-clean", action="store_true", help="skip the foot clean-up")
+
+    i = sub.add_parser("info", help="describe a library", description="Describe a style library.")
+    i.add_argument("library", metavar="LIB")
+    i.add_argument("--json", action="store_true", help="print JSON")
+
+    g = sub.add_parser("segment", help="print the motion primitives found in a BVH file",
+                       description="Segment a BVH file into motion primitives and print them.")
+    g.add_argument("file", metavar="FILE.bvh")
+    g.add_argument("--action", default=None, choices=["walk", "run"],
+                   help="action (default: from the file name, else walk)")
+    g.add_argument("--json", action="store_true", help="print JSON")
+
+    e = sub.add_parser("evaluate", help="measure generated motion against reference motion",
+                       description="Foot sliding, bone-length consistency, diversity and Gram "
+                                   "style distance of the BVH files in DIR against reference files.")
+    e.add_argument("dir", metavar="DIR", help="folder (or file) of generated BVH")
+    e.add_argument("--reference", nargs="+", required=True, metavar="FILE",
+                   help="reference BVH files or folders")
+    e.add_argument("--library", metavar="LIB", help="measure the Gram distance in this "
+                                                    "library's feature space")
+    e.add_argument("--action", default="walk", choices=["walk", "run"])
+    e.add_argument("--json", action="store_true", help="print JSON")
+    return p
+
+
+# ---------------------------------------------------------------------------------------
+
+
+def cmd_train(args) -> int:
+    from . import training
+    preset = {"paper": training.TrainSettings, "fast": training.TrainSettings.fast,
+              "tiny": training.TrainSettings.tiny}[args.preset]
+    st = preset() if args.preset == "paper" else preset()
+    changes = {"threads": args.threads, "seed": args.seed}
+    if args.epochs_ae:
+        changes["epochs_ae"] = args.epochs_ae
+    if args.epochs:
+        changes["epochs_vae"] = args.epochs
+    from dataclasses import replace
+    st = replace(st, **changes)
+    out_dir = os.path.dirname(os.path.abspath(args.out))
+    if not os.path.isdir(out_dir):
+        raise CLIError(f"output folder '{out_dir}' does not exist")
+    t0 = time.perf_counter()
+    lib = training.train_library(args.data, args.out, action=args.action,
+                                 style_filter=args.style_filter or None, settings=st,
+                                 progress=_ProgressPrinter(args.quiet))
+    info = lib.info()
+    print(f"wrote {args.out}: {len(lib.training_files)} files, primitives "
+          + ", ".join(f"{k.split('_', 1)[1]} ({v['instances']})" for k, v in info["primitives"].items())
+          + f"; {time.perf_counter() - t0:.1f} s")
+    print("stage timings: " + ", ".join(f"{k} {v:.1f} s" for k, v in lib.timings.items()
+                                         if isinstance(v, (int, float))))
+    return 0
+
+
+def cmd_add_style(args) -> int:
+    from dataclasses import replace
+
+    from . import training
+    from .library import Library
+    lib = Library.load(args.library)
+    st = training.TrainSettings.from_dict(lib.settings)
+    if args.threads:
+        st = replace(st, threads=args.threads)
+    t0 = time.perf_counter()
+    lib = training.add_style(args.library, args.name, args.examples, alpha=args.alpha,
+                             epochs=args.epochs, settings=st, progress=_ProgressPrinter(args.quiet))
+    s = lib.style_models[args.name]
+    print(f"added style '{args.name}' to {args.library} in {time.perf_counter() - t0:.1f} s "
+          f"(alpha {s.alpha:g}, {s.epochs} epochs); targets: "
+          + ", ".join(f"{k.split('_', 1)[1]}: {v}" for k, v in sorted(s.target_source.items())))
+    print(f"styles: {', '.join(lib.styles)}")
+    return 0
+
+
+def cmd_sample(args) -> int:
+    import numpy as np
+
+    from . import bvh, export, synthesis
+    from .library import Library
+    lib = Library.load(args.library)
+    lib.check_style(args.style)
+    action = args.action or lib.actions[0]
+    path = synthesis.parse_path(args.path) if args.path else None
+    os.makedirs(args.out, exist_ok=True)
+    t0 = time.perf_counter()
+    for k in range(args.count):
+        g = synthesis.generate_motion(lib, style=args.style, steps=args.steps, seed=args.seed + k,
+                                      path=path, action=action, candidates=args.candidates,
+                                      clean=not args.no_clean)
+        stem = os.path.join(args.out, f"{args.style}_{k:03d}")
+        motion = export.positions_to_motion(g.positions, lib.skeleton, g.frame_time, args.units)
+        bvh.write(stem + ".bvh", motion)
+        rep = export.fit_report(g.positions, lib.skeleton)
+        if args.positions:
+            np.savez(stem + ".npz", positions=g.positions, frame_time=np.float32(g.frame_time),
+                     joint_names=np.array(lib.skeleton.joint_names),
+                     primitives=np.array([p[0] for p in g.primitives]),
+                     primitive_frames=np.array([[p[1], p[2]] for p in g.primitives], dtype=np.int32))
+        extra = f", path error {g.path_error:.3f} m" if g.path_error is not None else ""
+        print(f"{stem}.bvh: {g.n_frames} frames ({g.n_frames * g.frame_time:.1f} s), "
+              f"{len(g.primitives)} steps, foot sliding {100 * g.sliding_before:.1f} -> "
+              f"{100 * g.sliding_after:.1f} cm/s, BVH fit error mean {100 * rep['mean_m']:.2f} cm"
+              f" max {100 * rep['max_m']:.2f} cm{extra}")
+    print(f"wrote {args.count} motion(s) to {args.out} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def cmd_info(args) -> int:
+    from .library import Library
+    lib = Library.load(args.library)
+    info = lib.info()
+    if args.json:
+        print(json.dumps(info, indent=2, default=str))
+        return 0
+    print(f"library {args.library}")
+    print(f"  styles:  {', '.join(info['styles'])}")
+    print(f"  actions: {', '.join(info['actions'])}")
+    c, v = info["convae"], info["vae"]
+    print(f"  conv autoencoder: {c['channels']} channels, {c['filters']} filters, kernel "
+          f"{c['kernel']}, window {c['window']}")
+    print(f"  VAE: {v['input_dim']} -> {v['hidden']} -> {v['latent']}")
+    print(f"  trained on {info['training_files']} files, frame time {info['frame_time']:.4f} s")
+    print("  primitives:")
+    for name, p in info["primitives"].items():
+        print(f"    {name:28s} {p['instances']:5d} instances, duration {p['duration_mean_s']:.2f} s "
+              f"({p['duration_min_s']:.2f}-{p['duration_max_s']:.2f})")
+    for a, g in info["graphs"].items():
+        print(f"  motion graph {a}: {len(g['nodes'])} nodes, {len(g['edges'])} edges, begin "
+              f"{list(g['begin'])}, end {list(g['end'])}")
+    for name, s in info["style_details"].items():
+        if name == "neutral":
+            continue
+        print(f"  style {name}: examples {', '.join(s['examples'])}; alpha {s['alpha']:g}, "
+              f"{s['epochs']} epochs, {s['seconds']:.1f} s")
+    return 0
+
+
+def cmd_segment(args) -> int:
+    from . import dataset, segmentation
+    if not os.path.isfile(args.file):
+        raise CLIError(f"'{args.file}' does not exist or is not a file")
+    action = args.action or dataset.action_of(args.file) or "walk"
+    pos, ft = dataset.load_canonical(args.file)
+    a = segmentation.analyse(pos, ft, action)
+    if args.json:
+        print(json.dumps({"file": args.file, "action": action, "frames": int(pos.shape[0]),
+                          "frame_time": ft,
+                          "primitives": [{"name": q.name, "start": int(q.start), "end": int(q.end),
+                                          "duration": float(q.duration)} for q in a.primitives],
+                          "clean": bool(a.clean), "problems": [str(x) for x in a.problems]},
+                         indent=2))
+        return 0
+    print(f"{args.file}: {pos.shape[0]} frames at {1.0 / ft:.1f} fps, action {action}")
+    for q in a.primitives:
+        print(f"  {q.name:28s} frames {q.start:5d}-{q.end:5d}  {q.duration:.2f} s")
+    if a.clean:
+        verdict = "clean (starts and ends standing, feet alternate)"
+    else:
+        why = [str(x) for x in a.problems]
+        if not a.starts_standing:
+            why.append("does not start standing")
+        if not a.ends_standing:
+            why.append("does not end standing")
+        verdict = "not clean: " + ("; ".join(why) if why else "no begin/end primitive")
+    print(f"  {len(a.primitives)} primitives; {verdict}")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from . import evaluate
+    from .library import Library
+    if not os.path.exists(args.dir):
+        raise CLIError(f"'{args.dir}' does not exist")
+    gen = evaluate.load_clips([args.dir])
+    if not gen:
+        raise CLIError(f"no BVH files in '{args.dir}'")
+    ref = evaluate.load_clips(args.reference)
+    if not ref:
+        raise CLIError(f"no reference BVH files in {args.reference}")
+    lib = Library.load(args.library) if args.library else None
+    res = evaluate.evaluate(gen, ref, library=lib, action=args.action)
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    print(f"{'':24s}{'generated':>12s}{'reference':>12s}")
+    for key, label in (("motions", "motions"), ("frames", "frames"),
+                       ("foot_sliding_cm_s", "foot sliding (cm/s)"),
+                       ("bone_length_std_cm", "bone length std (cm)"),
+                       ("diversity_cm", "diversity (cm)")):
+        a, b = res["generated"][key], res["reference"][key]
+        fmt = "{:12d}" if isinstance(a, int) else "{:12.2f}"
+        print(f"{label:24s}" + fmt.format(a) + fmt.format(b))
+    print(f"Gram style distance (generated vs reference, {res['gram_space']} space): "
+          f"{res['gram_distance']:.3f}")
+    return 0
+
+
+COMMANDS = {"train": cmd_train, "add-style": cmd_add_style, "sample": cmd_sample,
+            "info": cmd_info, "segment": cmd_segment, "evaluate": cmd_evaluate}
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from ._native import BVHError, Cancelled, ModelError
+    try:
+        return COMMANDS[args.command](args)
+    except (Cancelled, KeyboardInterrupt):
+        target = getattr(args, "out", None) if args.command == "train" else getattr(args, "library", None)
+        note = f"; '{target}' was left as it was" if target and args.command in ("train", "add-style") else ""
+        sys.stderr.write(f"\nlocostyle {args.command}: cancelled{note}\n")
+        return EXIT_CANCELLED
+    except (CLIError, ModelError, BVHError, ValueError, OSError) as exc:
+        kind = {ModelError: "library error", BVHError: "BVH error"}.get(type(exc), "error")
+        msg = str(exc)
+        if isinstance(exc, OSError) and exc.filename and str(exc.filename) not in msg:
+            msg = f"{exc.filename}: {msg}"
+        sys.stderr.write(f"locostyle {args.command}: {kind}: {msg}\n")
+        return EXIT_ERROR
+
+
+if __name__ == "__main__":
+    sys.exit(main())
