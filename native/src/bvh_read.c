@@ -443,7 +443,9 @@ static int parse_hierarchy(ls_bvh_file *f, ls_error *err)
     f->frames_line = t.line;
     int64_t frames = -1;
     if (ieq(t.s, t.len, "Frames:")) {
+        int64_t label_line = t.line;
         t = next_token(c);
+        if (t.line != label_line) t = (token){t.s, 0, label_line, 0}; /* value missing */
     } else if (t.len > 7 && ieq(t.s, 7, "Frames:")) {
         t.s += 7;
         t.len -= 7;
@@ -455,7 +457,9 @@ static int parse_hierarchy(ls_bvh_file *f, ls_error *err)
     if (!ieq(t.s, t.len, "Frame")) FAILX(err, c, &t, "'Frame Time:'");
     t = next_token(c);
     if (ieq(t.s, t.len, "Time:")) {
+        int64_t label_line = t.line;
         t = next_token(c);
+        if (t.line != label_line) t = (token){t.s, 0, label_line, 0}; /* value missing */
     } else if (t.len > 5 && ieq(t.s, 5, "Time:")) {
         t.s += 5;
         t.len -= 5;
@@ -485,7 +489,8 @@ static int parse_hierarchy(ls_bvh_file *f, ls_error *err)
         if (frames > fit) {
             return ls_error_set(err, LS_ERR_PARSE,
                                 "%s:%lld: found Frames: %lld, expected at most %lld: the motion "
-                                "block (%zu bytes) cannot hold more frames of %lld values",
+                                "block is truncated or the count is wrong (%zu bytes cannot hold "
+                                "more frames of %lld values)",
                                 f->path, (long long)f->frames_line, (long long)frames,
                                 (long long)fit, rest, (long long)C);
         }
