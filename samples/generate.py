@@ -139,6 +139,7 @@ class Gait:
     toe_off_pitch: float = 42.0    # heel up at toe-off
     heel_off: float = 0.45         # fraction of the stance time the heel is up before toe-off
     swing_lift: float = 0.02       # sole clearance over the floor mid-swing
+    min_raise: float = 0.05        # the swing ankle rises at least this much
     knee_reach: float = 0.993      # stance hip-ankle distance / leg length (1 = straight knee)
     pelvis_tilt: float = 6.0       # forward tilt of the pelvis
     pelvis_turn: float = 5.0       # pelvis yaw amplitude (the swing hip goes forward)
@@ -170,7 +171,7 @@ NEUTRAL = Gait()
 STYLES: Dict[str, dict] = {
     "old": dict(step_length=0.42, step_time=0.64, double_support=0.32, step_width=0.15,
                 toe_out=10.0, heel_strike_pitch=8.0, toe_off_pitch=18.0, heel_off=0.30,
-                swing_lift=0.010, knee_reach=0.972, pelvis_tilt=12.0, pelvis_turn=2.5,
+                swing_lift=0.010, min_raise=0.045, knee_reach=0.972, pelvis_tilt=12.0, pelvis_turn=2.5,
                 pelvis_drop=2.0, sway=0.035, spine_lean=11.0, chest_counter=0.4,
                 neck_pitch=16.0, gaze_pitch=12.0, shoulder_forward=10.0, arm_swing=7.0,
                 arm_forward=10.0, arm_abduction=9.0, elbow_bend=38.0, elbow_swing=0.3),
@@ -183,7 +184,7 @@ STYLES: Dict[str, dict] = {
                   elbow_bend=12.0, elbow_swing=0.25),
     "tired": dict(step_length=0.48, step_time=0.70, double_support=0.28, step_width=0.12,
                   toe_out=7.0, heel_strike_pitch=6.0, toe_off_pitch=16.0, heel_off=0.28,
-                  swing_lift=0.004, knee_reach=0.982, pelvis_tilt=9.0, pelvis_turn=3.0,
+                  swing_lift=0.004, min_raise=0.04, knee_reach=0.982, pelvis_tilt=9.0, pelvis_turn=3.0,
                   pelvis_drop=4.5, sway=0.040, spine_lean=8.0, chest_counter=0.5,
                   neck_pitch=18.0, gaze_pitch=32.0, shoulder_forward=8.0,
                   shoulder_raise=-3.0, arm_swing=9.0, arm_forward=0.0, arm_abduction=4.0,
@@ -213,7 +214,7 @@ def draw_neutral(rng: np.random.Generator, duration: float) -> Gait:
         arm_swing=rng.uniform(11.0, 22.0), arm_forward=rng.uniform(0.0, 6.0),
         arm_abduction=rng.uniform(5.0, 10.0), elbow_bend=rng.uniform(10.0, 22.0),
         elbow_swing=rng.uniform(0.3, 0.6),
-        stand_before=rng.uniform(0.8, 1.4), stand_after=rng.uniform(0.8, 1.4))
+        stand_before=rng.uniform(1.0, 1.5), stand_after=rng.uniform(0.8, 1.4))
     return replace(g, steady_steps=steady_steps_for(g, duration))
 
 
@@ -224,7 +225,7 @@ def draw_style(rng: np.random.Generator, style: str, duration: float) -> Gait:
     for name in ("step_length", "step_time", "arm_swing", "spine_lean", "gaze_pitch",
                  "neck_pitch", "elbow_bend", "pelvis_turn", "sway"):
         scaled[name] = getattr(base, name) * rng.uniform(0.94, 1.06)
-    g = replace(base, **scaled, stand_before=rng.uniform(0.8, 1.2),
+    g = replace(base, **scaled, stand_before=rng.uniform(1.0, 1.3),
                 stand_after=rng.uniform(0.8, 1.2))
     return replace(g, steady_steps=steady_steps_for(g, duration))
 
@@ -376,8 +377,8 @@ def plan_steps(g: Gait, rng: np.random.Generator) -> Plan:
     first = int(rng.integers(0, 2))           # side of the first swinging foot
     n_steady = g.steady_steps
     # step lengths relative to the steady length: start, build-up, steady, slow-down, close
-    rel = [0.45, 0.8] + [1.0] * n_steady + [0.75, 0.35]
-    rel_time = [1.12, 1.03] + [1.0] * n_steady + [1.05, 1.15]
+    rel = [0.6, 0.85] + [1.0] * n_steady + [0.75, 0.35]
+    rel_time = [1.0, 1.0] + [1.0] * n_steady + [1.05, 1.1]
     n = len(rel)
     half_w = 0.5 * g.step_width
     side_x = (half_w, -half_w)                # left foot at +X
@@ -459,7 +460,7 @@ def foot_pose(st: Stance, t: np.ndarray):
     return ankle, pitch
 
 
-def foot_track(stances: List[Stance], t: np.ndarray, swing_lift: float):
+def foot_track(stances: List[Stance], t: np.ndarray, swing_lift: float, min_raise: float):
     """Ankle (F, 3), foot pitch (F,), yaw (F,), toe bend (F,) and contact flags (F,) of one foot."""
     n = len(t)
     ankle = np.zeros((n, 3))
@@ -502,8 +503,11 @@ def foot_track(stances: List[Stance], t: np.ndarray, swing_lift: float):
         shape = np.sin(np.pi * u) ** 2
         want = swing_lift * np.sin(np.pi * u)
         inner = (u > 0.08) & (u < 0.92)
-        need = np.max((want - low)[inner] / shape[inner]) if inner.any() else 0.0
-        path[:, 1] += max(need, 0.0) * shape
+        need = max(np.max((want - low)[inner] / shape[inner]) if inner.any() else 0.0, 0.0)
+        # and always raise the ankle visibly (a short first or closing step too)
+        peak = np.max(path[:, 1] + need * shape) - ANKLE_M
+        need += max(min_raise - peak, 0.0)
+        path[:, 1] += need * shape
         ankle[m], pitch[m], yaw[m], bend[m] = path, p_sw, yaw_sw, b_sw
     return ankle, pitch, yaw, bend, contact
 
@@ -568,7 +572,7 @@ def synthesise(g: Gait, seed: int) -> Walk:
     plan = plan_steps(g, rng)
     n = int(math.ceil(plan.end_time / FRAME_TIME)) + 1
     t = np.arange(n) * FRAME_TIME
-    tracks = [foot_track(plan.feet[s], t, g.swing_lift) for s in (0, 1)]
+    tracks = [foot_track(plan.feet[s], t, g.swing_lift, g.min_raise) for s in (0, 1)]
     contact = np.stack([tracks[0][4], tracks[1][4]], 1)
 
     # gait phase: 0 at a left heel strike, pi at a right one (linear between strikes)
