@@ -65,18 +65,19 @@ def contact_intervals(contacts_1d) -> list:
 
 
 def foot_sliding(positions, frame_time: float, contacts=None) -> float:
-    """Mean horizontal speed (m/s) of the ankle and toe joints while their foot is planted:
-    the usual foot-skating measure (0 for perfectly pinned feet)."""
+    """Mean horizontal speed (m/s) of planted feet: per planted frame the slower of the
+    foot's ankle and toe (the point the foot pivots about: the heel rises while the toe
+    stays, or the reverse), averaged over both feet. 0 for perfectly pinned feet."""
     pos = _check_positions(positions)
     if contacts is None:
         contacts = detect_contacts(pos, frame_time)
     speeds = []
     for side, joints in ((LEFT, (sk.FOOT_L, sk.TOES_L)), (RIGHT, (sk.FOOT_R, sk.TOES_R))):
         both = contacts[1:, side] & contacts[:-1, side]
-        for j in joints:
-            v = np.linalg.norm(np.diff(pos[:, j, :][:, [0, 2]], axis=0), axis=1) / frame_time
-            speeds.append(v[both])
-    allv = np.concatenate(speeds) if speeds else np.zeros(0)
+        v = np.stack([np.linalg.norm(np.diff(pos[:, j, :][:, [0, 2]], axis=0), axis=1)
+                      for j in joints]).min(axis=0) / frame_time
+        speeds.append(v[both])
+    allv = np.concatenate(speeds)
     return float(allv.mean()) if allv.size else 0.0
 
 

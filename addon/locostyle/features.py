@@ -16,9 +16,12 @@ projected on the ground, forward = across x up, smoothed over time with a Gaussi
 (sigma ``FACING_SIGMA`` seconds), normalised. Heading h is the angle about +Y with
 forward = (sin h, 0, cos h); local -> world is ``R_y(h)``.
 
-Velocities are forward differences expressed in the frame's own local frame:
-``v[t] = R_y(-h[t]) (r[t+1] - r[t]) / dt`` and ``w[t] = (h[t+1] - h[t]) / dt``; the last
-frame repeats the previous one (a single frame has zero velocity). Rates in seconds
+Velocities are forward differences expressed in the local frame turned half-way to the
+next frame's heading (the midpoint rule):
+``v[t] = R_y(-(h[t] + h[t+1]) / 2) (r[t+1] - r[t]) / dt`` and
+``w[t] = (h[t+1] - h[t]) / dt``; the last frame repeats the previous one (a single frame
+has zero velocity). The midpoint rule makes the integration second-order accurate, so a
+turning clip resampled to another frame count still integrates to the same path. Rates in seconds
 (not per frame) keep their meaning when a clip is resampled in time: a clip resampled to
 n frames is played back with ``frame_time = duration / (n - 1)``.
 The inverse integrates exactly the same scheme (in double precision), so
@@ -140,7 +143,7 @@ def positions_to_features_numpy(positions, frame_time: float, floor=None,
     out[:, :63] = rel.reshape(n, 63)
     if n > 1:
         d = root[1:] - root[:-1]
-        vx, vz = _rotate_y(d[:, 0], d[:, 1], -h[:-1])
+        vx, vz = _rotate_y(d[:, 0], d[:, 1], -0.5 * (h[:-1] + h[1:]))
         out[:-1, VELOCITY_X] = vx / frame_time
         out[:-1, VELOCITY_Z] = vz / frame_time
         out[:-1, TURN_VELOCITY] = (h[1:] - h[:-1]) / frame_time
@@ -157,7 +160,8 @@ def features_to_positions_numpy(features, frame_time: float, start_position=(0.0
     h[0] = start_heading
     root[0] = start_position
     for t in range(n - 1):
-        dx, dz = _rotate_y(f[t, VELOCITY_X], f[t, VELOCITY_Z], h[t])
+        dx, dz = _rotate_y(f[t, VELOCITY_X], f[t, VELOCITY_Z],
+                           h[t] + 0.5 * f[t, TURN_VELOCITY] * frame_time)
         root[t + 1, 0] = root[t, 0] + dx * frame_time
         root[t + 1, 1] = root[t, 1] + dz * frame_time
         h[t + 1] = h[t] + f[t, TURN_VELOCITY] * frame_time

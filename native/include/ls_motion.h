@@ -12,8 +12,11 @@
  * z along the heading h (forward = (sin h, 0, cos h)); local -> world is R_y(h).
  * Heading: forward = across x up with across = (UpperLeg_L - UpperLeg_R) +
  * (UpperArm_L - UpperArm_R) on the ground, Gaussian-smoothed over time.
- * Velocities are forward differences in the frame's own local frame,
- *   v[t] = R_y(-h[t]) (r[t+1] - r[t]) / dt,  w[t] = (h[t+1] - h[t]) / dt,
+ * Velocities are forward differences in the local frame turned half-way to
+ * the next frame's heading (midpoint rule, so resampled clips integrate to
+ * the same path to second order),
+ *   v[t] = R_y(-(h[t] + h[t+1]) / 2) (r[t+1] - r[t]) / dt,
+ *   w[t] = (h[t+1] - h[t]) / dt,
  * the last frame repeating the one before; ls_motion_positions integrates the
  * same scheme in double precision, so the round trip is exact to rounding. */
 #ifndef LS_MOTION_H

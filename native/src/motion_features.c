@@ -131,8 +131,10 @@ int ls_motion_features(const float *positions, int n_frames, double frame_time, 
         if (t + 1 < n_frames) {
             const float *q = p + LS_MOTION_JOINTS * 3;
             double dx = (double)q[0] - rx, dz = (double)q[2] - rz;
-            f[63] = (float)((dx * c - dz * s) / frame_time);
-            f[64] = (float)((dx * s + dz * c) / frame_time);
+            double hm = 0.5 * (h[t] + h[t + 1]); /* midpoint heading (second order) */
+            double cm = cos(hm), sm = sin(hm);
+            f[63] = (float)((dx * cm - dz * sm) / frame_time);
+            f[64] = (float)((dx * sm + dz * cm) / frame_time);
             f[65] = (float)((h[t + 1] - h[t]) / frame_time);
         } else if (n_frames > 1) {
             const float *prev = f - LS_MOTION_CHANNELS;
@@ -181,10 +183,12 @@ int ls_motion_positions(const float *features, int n_frames, double frame_time, 
             root[3 * t + 1] = z;
             root[3 * t + 2] = h;
         }
-        double vx = f[63], vz = f[64];
-        x += (vx * c + vz * s) * frame_time;
-        z += (-vx * s + vz * c) * frame_time;
-        h += (double)f[65] * frame_time;
+        double vx = f[63], vz = f[64], w = f[65];
+        double hm = h + 0.5 * w * frame_time; /* midpoint heading, as in ls_motion_features */
+        double cm = cos(hm), sm = sin(hm);
+        x += (vx * cm + vz * sm) * frame_time;
+        z += (-vx * sm + vz * cm) * frame_time;
+        h += w * frame_time;
         if (!isfinite(x) || !isfinite(z) || !isfinite(h))
             return ls_error_set(err, LS_ERR_NUMERIC,
                                 "ls_motion_positions: trajectory not finite at frame %d", t);
