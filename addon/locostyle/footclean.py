@@ -22,51 +22,97 @@ from . import skeleton as sk
 DEFAULT_RAMP = 4
 
 
-def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: int = DEFAULT_RAMP
-                ) -> Tuple[np.ndarray, np.ndarray]:
-    """Ankle targets (F, 3) and blend weights (F,) that hold the ankle still during each
-    planted interval of one foot."""
+def stance_mask(primitives, n_frames: int) -> np.ndarray:
+    """(F, 2) bool: the stance foot of each generated primitive, planted over its frames.
+    primitives: (name, start_frame, n_frames) as in GeneratedMotion.primitives."""
+    out = np.zeros((n_frames, 2), dtype=bool)
+    for name, start, n in primitives:
+        short = name.split("_", 1)[-1].lower()
+        side = ct.LEFT if "leftstance" in short else ct.RIGHT if "rightstance" in short else None
+        if side is not None:
+            out[start:min(start + n, n_frames), side] = True
+    return out
+
+
+RELAXED = ct.ContactParams(enter_height=0.05, exit_height=0.08, enter_speed=0.7, exit_speed=1.0)
+
+
+def planted_mask(positions: np.ndarray, frame_time: float, primitives=None,
+                 max_height: float = 0.08) -> np.ndarray:
+    """Contacts to pin in generated motion: the relaxed detector (generated feet slide, so
+    the strict one misses them) united with each primitive's stance foot, minus frames
+    where the foot is clearly in the air (lowest of ankle/toe > max_height above its level)."""
+    pl = ct.detect_contacts(positions, frame_time, RELAXED)
+    if primitives:
+        pl |= stance_mask(primitives, positions.shape[0])
+    for col, (a, t) in ((ct.LEFT, (sk.FOOT_L, sk.TOES_L)), (ct.RIGHT, (sk.FOOT_R, sk.TOES_R))):
+        ha = positions[:, a, 1] - np.percentile(positions[:, a, 1], 5)
+        ht = positions[:, t, 1] - np.percentile(positions[:, t, 1], 5)
+        pl[np.minimum(ha, ht) > max_height, col] = False
+    return pl
+
+
+def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: int = DEFAULT_RAMP,
+                toe: Optional[int] = None, heel_lift: float = 0.02) -> Tuple[np.ndarray, np.ndarray]:
+    """Ankle targets (F, 3) and blend weights (F,) for one foot: during each planted
+    interval the ankle holds its ground position until the heel lifts (ankle more than
+    heel_lift above its lowest point in the interval), then the toe holds its position
+    and the ankle follows the generated foot orientation around it; heights stay as
+    generated; weights ramp in and out over `ramp` frames."""
     F = positions.shape[0]
     targets = positions[:, ankle].astype(np.float64).copy()
     weights = np.zeros(F)
     for start, end in ct.contact_intervals(planted):
-        seg = positions[start:end, ankle].astype(np.float64)
         n = end - start
-        w = np.sin(np.pi * (np.arange(n) + 0.5) / n) + 1e-3
-        anchor = (seg[:, [0, 2]] * w[:, None]).sum(0) / w.sum()
+        ank = positions[start:end, ankle].astype(np.float64)
+        lift = n
+        if toe is not None and n > 2:
+            low = int(np.argmin(ank[:, 1]))
+            above = np.flatnonzero(ank[low:, 1] > ank[low, 1] + heel_lift)
+            if above.size:
+                lift = low + int(above[0])
+        w = np.sin(np.pi * (np.arange(lift) + 0.5) / max(lift, 1)) + 1e-3 if lift > 0 else None
+        anchor = (ank[:lift, [0, 2]] * w[:, None]).sum(0) / w.sum() if lift > 0 else ank[0, [0, 2]]
+        xz = np.repeat(anchor[None], n, axis=0)
+        if toe is not None and lift < n:
+            vec = (positions[start:end, toe] - positions[start:end, ankle])[:, [0, 2]].astype(np.float64)
+            toe_anchor = anchor + vec[lift]
+            xz[lift:] = toe_anchor - vec[lift:]
         lo, hi = max(0, start - ramp), min(F, end + ramp)
         for f in range(lo, hi):
             if start <= f < end:
-                wf = 1.0
+                wf, t = 1.0, xz[f - start]
             elif f < start:
-                wf = 1.0 - (start - f) / (ramp + 1.0)
+                wf, t = 1.0 - (start - f) / (ramp + 1.0), xz[0]
             else:
-                wf = 1.0 - (f - end + 1) / (ramp + 1.0)
+                wf, t = 1.0 - (f - end + 1) / (ramp + 1.0), xz[-1]
             if wf > weights[f]:
                 weights[f] = wf
-                targets[f, 0], targets[f, 2] = anchor
+                targets[f, 0], targets[f, 2] = t
                 targets[f, 1] = positions[f, ankle, 1]
     return targets.astype(np.float32), weights.astype(np.float32)
 
 
 def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[np.ndarray] = None,
-               ramp: int = DEFAULT_RAMP) -> Tuple[np.ndarray, dict]:
-    """Pin planted feet. bone_lengths: the skeleton's 20 bone lengths (child 1..20; None:
-    each frame's own). Returns (positions, {"sliding_before", "sliding_after"} in m/s,
-    "planted_fraction")."""
+               ramp: int = DEFAULT_RAMP, primitives=None) -> Tuple[np.ndarray, dict]:
+    """Pin planted feet (``planted_mask``). bone_lengths: the skeleton's 20 bone lengths
+    (child 1..20; None: each frame's own). Returns (positions, stats): foot sliding (m/s,
+    the standard measure of ``contacts.foot_sliding``) before and after, the sliding of
+    the pinned contacts before/after, and the planted fraction."""
     pos = np.ascontiguousarray(positions, dtype=np.float32)
-    planted = ct.detect_contacts(pos, frame_time)
-    before = ct.foot_sliding(pos, frame_time, planted)
+    planted = planted_mask(pos, frame_time, primitives)
     out = pos.copy()
     for side, col in (("L", ct.LEFT), ("R", ct.RIGHT)):
         hip, knee, ankle, toe = pose.LEGS[side]
-        targets, weights = pin_targets(out, planted[:, col], ankle, ramp)
+        targets, weights = pin_targets(out, planted[:, col], ankle, ramp, toe=toe)
         up = float(bone_lengths[knee - 1]) if bone_lengths is not None else 0.0
         low = float(bone_lengths[ankle - 1]) if bone_lengths is not None else 0.0
         out = pose.leg_ik(out, side, targets, weights, up, low)
-    after = ct.foot_sliding(out, frame_time, planted)
-    return out, {"sliding_before": before, "sliding_after": after,
+    return out, {"sliding_before": ct.foot_sliding(pos, frame_time),
+                 "sliding_after": ct.foot_sliding(out, frame_time),
+                 "pinned_sliding_before": ct.foot_sliding(pos, frame_time, planted),
+                 "pinned_sliding_after": ct.foot_sliding(out, frame_time, planted),
                  "planted_fraction": float(planted.mean()) if planted.size else 0.0}
 
 
-__all__ = ["clean_feet", "pin_targets", "sk"]
+__all__ = ["clean_feet", "pin_targets", "planted_mask", "stance_mask"]

@@ -206,11 +206,11 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     positions = features.features_to_positions(feats, ft, start_position=tuple(start_pos),
                                                start_heading=float(start_heading))
     before = after = float("nan")
+    prims = [(n, s, c) for n, (s, c) in zip(walk, spans)]
     if clean and positions.shape[0] > 3:
-        positions, stats = clean_feet(positions, ft)
+        positions, stats = clean_feet(positions, ft, primitives=prims)
         before, after = stats["sliding_before"], stats["sliding_after"]
-    out = GeneratedMotion(positions=positions, frame_time=ft,
-                          primitives=[(n, s, c) for n, (s, c) in zip(walk, spans)], style=style,
+    out = GeneratedMotion(positions=positions, frame_time=ft, primitives=prims, style=style,
                           features=feats, durations=durations, sliding_before=before,
                           sliding_after=after)
     if poly is not None:
