@@ -164,6 +164,12 @@ def tables(r) -> str:
     else:
         lines += ["", "No file has a segmentation problem (every file alternates its feet, "
                   "no step is shorter than 0.12 s or longer than 1.5 s)."]
+    lines += ["", "Fixed while checking: `dataset-2_walk-turn-right_masculine_006.bvh` had a "
+              "repeated right touchdown (frames 30 and 72): a pivot turn where the left toe "
+              "slid 5 cm above its rest level at up to 0.64 m/s while the heel swung round; "
+              "with an exit speed of 0.70 m/s the toe never left contact and the left step "
+              "was lost. Exit speed 0.55 m/s splits it into two steps and changes nothing "
+              "elsewhere (0.50 and 0.55 give the same counts on all other files)."]
     lines += ["", "Mean steady-step duration per style (s): how timing depends on style.", "",
               "| style | walk | run |", "|---|---:|---:|"]
     styles = sorted({s for _, s in r["style_steps"]})
@@ -178,8 +184,9 @@ def tables(r) -> str:
               "by integrating the root velocities from the first frame's ground position and "
               f"heading): end-point error max {de.max():.2e} cm (mean {de.mean():.2e}), "
               f"max error over all frames {dm.max():.2e} cm. The velocities are forward "
-              "differences in each frame's local frame and the integration (double precision "
-              "in C) uses the same scheme, so only float32 rounding remains.",
+              "differences (in the local frame at the midpoint heading) and the integration "
+              "(double precision in C) uses the same scheme, so only float32 rounding "
+              "remains.",
               "", "Resampling every instance to 60 frames (linear, played back with frame_time = "
               "duration / 59) and integrating its velocities: root end-point error versus the "
               f"original frames mean {r['resample_err'].mean():.2f} cm, 95th percentile "
