@@ -168,8 +168,8 @@ def tables(r) -> str:
               "repeated right touchdown (frames 30 and 72): a pivot turn where the left toe "
               "slid 5 cm above its rest level at up to 0.64 m/s while the heel swung round; "
               "with an exit speed of 0.70 m/s the toe never left contact and the left step "
-              "was lost. Exit speed 0.55 m/s splits it into two steps and changes nothing "
-              "elsewhere (0.50 and 0.55 give the same counts on all other files)."]
+              "was lost. Exit speed 0.55 m/s splits it into two steps; over all files it adds "
+              "only those steps (0.50 m/s adds one more elsewhere) and no new problem."]
     lines += ["", "Mean steady-step duration per style (s): how timing depends on style.", "",
               "| style | walk | run |", "|---|---:|---:|"]
     styles = sorted({s for _, s in r["style_steps"]})

@@ -80,6 +80,18 @@ def test_procedural_walk_segments_begin_steady_end():
     assert sg.transitions(prims)[0] == ("walk_beginLeftStance", "walk_rightStance")
 
 
+def test_procedural_run_with_flight_segments_begin_steady_end():
+    # swings (14 frames) longer than steps (11 frames): both feet in the air between steps
+    pos, dt = procedural_walk(steps=7, step_frames=11, swing_frames=14, stride=0.6, lift=0.2)
+    c = ct.detect_contacts(pos, dt)
+    assert (~c[30:90].any(axis=1)).sum() >= 6                # flight phases
+    a = sg.analyse(pos, dt, "run")
+    assert a.clean, a.problems
+    names = [p.name for p in a.primitives]
+    assert names[0] == "run_beginLeftStance" and names[-1].startswith("run_end")
+    assert len(names) == 7 and _alternates(a.primitives)
+
+
 def test_segment_mid_walk_clip_drops_partial_steps():
     pos, dt = procedural_walk(steps=8)
     cut = pos[45:120]          # starts and ends mid-walk
