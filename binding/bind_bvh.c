@@ -12,6 +12,15 @@ static PyObject *raise_bvh(PyObject *module, const ls_error *err)
 {
     ls_error e = *err;
     if (e.code == LS_ERR_LIMIT) e.code = LS_ERR_PARSE;
+    /* the message quotes joint names from the file: keep it valid UTF-8 */
+    PyObject *u = PyUnicode_DecodeUTF8(e.message, (Py_ssize_t)strlen(e.message), "strict");
+    if (u) {
+        Py_DECREF(u);
+    } else {
+        PyErr_Clear();
+        for (char *c = e.message; *c; c++)
+            if ((unsigned char)*c >= 0x80) *c = '?';
+    }
     return ls_bind_raise(module, &e);
 }
 

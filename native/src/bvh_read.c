@@ -61,7 +61,7 @@ static const char *describe(const char *tok, size_t len, int at_end, char *buf, 
             o += 3;
             break;
         }
-        if (c < 0x20 || c == 0x7f) o += (size_t)snprintf(buf + o, cap - o, "\\x%02x", c);
+        if (c < 0x20 || c >= 0x7f) o += (size_t)snprintf(buf + o, cap - o, "\\x%02x", c);
         else buf[o++] = (char)c;
     }
     buf[o++] = '\'';
