@@ -38,9 +38,10 @@ def mid_walk_reason(a: sg.Analysis, speed0: float, speed1: float) -> list:
     out = []
     if not a.primitives or "_begin" not in a.primitives[0].name:
         moving = "a foot in the air" if not a.contacts[0].all() else "both feet down"
-        out.append(f"starts mid-walk (frame 0: {moving}, hips {speed0:.2f} m/s)")
+        out.append(f"starts mid-walk with {moving} (hips {speed0:.2f} m/s)")
     if not a.primitives or "_end" not in a.primitives[-1].name:
-        out.append(f"ends mid-walk (last frame: hips {speed1:.2f} m/s)")
+        moving = "a foot in the air" if not a.contacts[-1].all() else "both feet down"
+        out.append(f"ends mid-walk with {moving} (hips {speed1:.2f} m/s)")
     return out
 
 
@@ -147,10 +148,12 @@ def tables(r) -> str:
         lines.append(f"- {why}: {n} files")
     lines += ["", "Investigation: the capture itself is cut mid-walk. The hips' ground speed on "
               f"the first frame is {np.median(s0):.2f} m/s in the median ({(s0 < 0.3).sum()} of "
-              f"{s0.size} files below 0.3 m/s), on the last frame {np.median(s1):.2f} m/s "
-              f"({(s1 < 0.3).sum()} below 0.3 m/s); the slow starts are slow elderly/exhausted "
-              "walkers or files that begin after the first lift-off (hips accelerating from "
-              "0.3 m/s with one foot already in the air). Only files that stand for 0.2 s at "
+              f"{s0.size} files below 0.3 m/s, {(s0 < 0.5).sum()} below 0.5 m/s), on the last "
+              f"frame {np.median(s1):.2f} m/s ({(s1 < 0.3).sum()} below 0.3 m/s, "
+              f"{(s1 < 0.5).sum()} below 0.5 m/s), and most files have a foot in the air on "
+              "their first and last frames (see above); the few slow starts seen by eye are "
+              "slow elderly walkers or files cut just after the first lift-off (hips "
+              "accelerating with one foot already in the air). Only files that stand for 0.2 s at "
               "the start (both feet planted, hips slower than 0.3 m/s) give a begin primitive, "
               "and only files whose hips come to rest after the last touchdown give an end "
               "primitive; the partial steps before the first and after the last touchdown are "
