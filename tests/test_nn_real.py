@@ -18,8 +18,8 @@ Measured on this machine (2 cores, loaded; numbers repeat exactly for the seeds)
   mean bone-length error 1.24 cm (neutral VAE samples 0.72 cm; required below 3 cm).
 * Warm start: the CVAE initialised from the neutral VAE reaches the style loss it has after
   20 epochs (45.6) already at epoch 5; trained from scratch it needs 103 epochs (0.05 s per
-  epoch here), i.e. about 20x fewer epochs even counting the neutral VAE's 200 epochs once
-  per primitive (it is shared by every style).
+  epoch here), about 20x fewer epochs; the neutral VAE it starts from is trained once per
+  primitive and shared by every style.
 """
 import time
 
