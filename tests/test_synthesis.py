@@ -1,0 +1,133 @@
+"""Synthesis: graph walks of N steps, paths with candidates, stitching, feet, BVH export."""
+import numpy as np
+import pytest
+
+from locostyle import bvh, dataset, export, footclean, pose, stitching, synthesis, training
+from locostyle import skeleton as sk
+from locostyle.library import Library
+
+from test_library import synthetic_walks
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    d = tmp_path_factory.mktemp("synwalks")
+    synthetic_walks(d, neutral=4, examples=1)
+    path = d / "tiny.lib"
+    st = training.TrainSettings.tiny(epochs_ae=6, epochs_vae=30)
+    training.train_library([str(d)], str(path), settings=st)
+    lib = Library.load(path)
+    training.add_style(str(path), "proud", [str(p) for p in d.glob("*_proud_*.bvh")], epochs=2)
+    return Library.load(path)
+
+
+def test_steps_from_standing_to_standing(lib):
+    g = synthesis.generate_motion(lib, steps=7, seed=3)
+    assert g.positions.shape[1:] == (21, 3) and np.isfinite(g.positions).all()
+    assert len(g.primitives) == 7
+    names = [p[0] for p in g.primitives]
+    assert "begin" in names[0] and "end" in names[-1]
+    # spans tile the motion, sharing seam frames
+    for (_, s0, n0), (_, s1, _) in zip(g.primitives[:-1], g.primitives[1:]):
+        assert s1 == s0 + n0 - 1
+    assert g.primitives[-1][1] + g.primitives[-1][2] == g.n_frames
+    # durations restored: frames follow the sampled durations
+    for (_, _, n), d in zip(g.primitives, g.durations):
+        assert n == max(2, round(d / g.frame_time) + 1)
+    # the character walks somewhere (forward along +Z from the origin)
+    travel = g.positions[-1, 0, [0, 2]] - g.positions[0, 0, [0, 2]]
+    assert np.linalg.norm(travel) > 0.5
+    # same seed, same motion; other seed, other motion
+    np.testing.assert_array_equal(synthesis.generate_motion(lib, steps=7, seed=3).positions, g.positions)
+    assert not np.array_equal(synthesis.generate_motion(lib, steps=7, seed=4).positions[:20], g.positions[:20])
+
+
+def test_style_changes_the_samples(lib):
+    a = synthesis.generate_motion(lib, "neutral", steps=5, seed=1, clean=False)
+    b = synthesis.generate_motion(lib, "proud", steps=5, seed=1, clean=False)
+    assert b.style == "proud"
+    assert not np.allclose(a.features[:30], b.features[:30])
+    with pytest.raises(ValueError, match="no style 'angry'"):
+        synthesis.generate_motion(lib, "angry", steps=5)
+
+
+def test_path_candidates_follow_the_path_better(lib):
+    path = np.array([[0.0, 0.0], [0.0, 3.0], [2.5, 5.5]])
+    one = [synthesis.generate_motion(lib, steps=1, seed=s, path=path, candidates=1).path_error
+           for s in range(3)]
+    many = [synthesis.generate_motion(lib, steps=1, seed=s, path=path, candidates=64).path_error
+            for s in range(3)]
+    assert np.mean(many) < np.mean(one)
+    g = synthesis.generate_motion(lib, seed=0, path=path, candidates=64)
+    assert np.linalg.norm(g.positions[0, 0, [0, 2]] - path[0]) < 0.3
+    end = g.positions[-1, 0, [0, 2]]
+    assert np.linalg.norm(end - path[-1]) < 0.6 * np.linalg.norm(path[0] - path[-1])
+
+
+def test_parse_path():
+    np.testing.assert_allclose(synthesis.parse_path("0,0 1,2.5 3,4"), [[0, 0], [1, 2.5], [3, 4]])
+    with pytest.raises(ValueError, match="point 2"):
+        synthesis.parse_path("0,0 1;2")
+    with pytest.raises(ValueError, match="at least two"):
+        synthesis.parse_path("1,1")
+
+
+def test_stitch_blends_the_seam():
+    a = np.zeros((10, 66), np.float32)
+    b = np.ones((8, 66), np.float32)
+    out, spans = stitching.stitch([a, b], blend=4)
+    assert out.shape == (17, 66) and spans == [(0, 10), (9, 8)]
+    # no jump in pose at the seam; it converges to clip b after the blend
+    assert np.abs(out[10, :63] - out[9, :63]).max() <= 0.21
+    np.testing.assert_allclose(out[14:, :63], 1.0)
+    # the interval after the seam takes clip b's velocities
+    np.testing.assert_allclose(out[9, 63:], 1.0)
+
+
+def test_integrate_root_matches_features_to_positions(lib):
+    clip = synthesis.sample_clips(lib, "walk_leftStance", "neutral", 1, 0)[0]
+    d = 0.6
+    n = 19
+    res = training.resample(clip, n)
+    res[:, 0] = 0.0   # hips exactly above the root: the hips' track is the root's
+    res[:, 2] = 0.0
+    pos = synthesis.features.features_to_positions(res, d / (n - 1), (1.0, 2.0), 0.5)
+    _, end, _ = stitching.integrate_root(res[None], np.array([d]), (1.0, 2.0), 0.5)
+    np.testing.assert_allclose(end[0], pos[-1, 0, [0, 2]], atol=1e-4)
+
+
+def test_foot_cleanup_reduces_sliding(lib):
+    g = synthesis.generate_motion(lib, steps=8, seed=2, clean=False)
+    out, stats = footclean.clean_feet(g.positions, g.frame_time, primitives=g.primitives)
+    assert stats["planted_fraction"] > 0.3
+    assert stats["pinned_sliding_after"] < 0.5 * stats["pinned_sliding_before"]
+    # bone lengths of the legs are kept (per-frame lengths)
+    for side in ("L", "R"):
+        hip, knee, ankle, _ = pose.LEGS[side]
+        np.testing.assert_allclose(np.linalg.norm(out[:, knee] - out[:, hip], axis=1),
+                                   np.linalg.norm(g.positions[:, knee] - g.positions[:, hip], axis=1),
+                                   atol=1e-4)
+
+
+def test_export_round_trip(lib, tmp_path):
+    g = synthesis.generate_motion(lib, steps=5, seed=0)
+    motion = export.positions_to_motion(g.positions, lib.skeleton, g.frame_time)
+    path = tmp_path / "gen.bvh"
+    bvh.write(path, motion)
+    back, ft = dataset.load_canonical(path)
+    assert ft == pytest.approx(g.frame_time, abs=1e-6) and back.shape == g.positions.shape
+    rep = export.fit_report(g.positions, lib.skeleton)
+    err = np.linalg.norm(back - g.positions, axis=-1)
+    # the written file reproduces the fit (up to text precision) ...
+    assert abs(err.mean() - rep["mean_m"]) < 1e-3
+    # ... which follows the generated joints to within a few centimetres
+    assert rep["mean_m"] < 0.05
+    # and its bones are rigid with the library's lengths
+    np.testing.assert_allclose(sk.bone_lengths(back).std(axis=0), 0, atol=1e-4)
+
+
+def test_export_of_real_capture_is_exact(mocap_dir):
+    pos, ft = dataset.load_canonical(mocap_dir / "dataset-2_walk_normal_001.bvh")
+    skel = __import__("locostyle.library", fromlist=["x"]).default_skeleton(pose.rest_offsets(pos))
+    rep = export.fit_report(pos, skel)
+    assert rep["max_m"] < 1e-3
