@@ -1,0 +1,112 @@
+"""The command line end to end (subprocess: /usr/bin/python3 -m locostyle, PYTHONPATH=addon)."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_library import synthetic_walks
+
+ROOT = Path(__file__).resolve().parent.parent
+PYTHON = "/usr/bin/python3" if os.path.exists("/usr/bin/python3") else sys.executable
+
+
+def run(*args, check=True):
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "addon"))
+    r = subprocess.run([PYTHON, "-m", "locostyle", *map(str, args)], capture_output=True,
+                       text=True, env=env, timeout=300)
+    if check and r.returncode != 0:
+        raise AssertionError(f"exit {r.returncode}\nstdout:\n{r.stdout}\nstderr:\n{r.stderr}")
+    return r
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    synthetic_walks(d / "data", neutral=4, examples=1)
+    lib = d / "tiny.lib"
+    r = run("train", "--data", d / "data", "--preset", "tiny", "--epochs-ae", 3, "--epochs", 10,
+            "--out", lib, "--quiet")
+    assert lib.exists() and "wrote" in r.stdout and "stage timings" in r.stdout
+    return d, lib
+
+
+def test_every_command_has_help():
+    top = run("--help")
+    for cmd in ("train", "add-style", "sample", "info", "segment", "evaluate"):
+        assert cmd in top.stdout
+        r = run(cmd, "--help")
+        assert r.stdout.startswith("usage: python3 -m locostyle " + cmd)
+
+
+def test_train_add_style_info_sample_evaluate(workdir):
+    d, lib = workdir
+    example = next((d / "data").glob("*_proud_*.bvh"))
+    r = run("add-style", lib, "--name", "proud", "--examples", example, "--alpha", 1, "--epochs", 2,
+            "--quiet")
+    assert "added style 'proud'" in r.stdout
+    info = run("info", lib)
+    assert "neutral, proud" in info.stdout and "walk_leftStance" in info.stdout
+    js = json.loads(run("info", lib, "--json").stdout)
+    assert js["styles"] == ["neutral", "proud"]
+
+    out = d / "out"
+    r = run("sample", lib, "--style", "proud", "--steps", 6, "--count", 2, "--seed", 4, "--out", out,
+            "--positions")
+    files = sorted(out.glob("*.bvh"))
+    assert [f.name for f in files] == ["proud_000.bvh", "proud_001.bvh"]
+    npz = np.load(out / "proud_000.npz")
+    assert npz["positions"].shape[1:] == (21, 3) and len(npz["primitives"]) == 6
+    text = files[0].read_text()
+    assert text.startswith("HIERARCHY") and "ROOT Hips" in text
+
+    r = run("sample", lib, "--steps", 4, "--count", 1, "--out", d / "path", "--path", "0,0 0,2 1,3",
+            "--candidates", 16)
+    assert "path error" in r.stdout
+
+    r = run("evaluate", out, "--reference", d / "data", "--json")
+    res = json.loads(r.stdout)
+    assert res["generated"]["motions"] == 2 and res["reference"]["motions"] == 7
+    assert res["generated"]["bone_length_std_cm"] < 0.1   # exported BVH is rigid
+    assert res["gram_distance"] > 0
+    r = run("evaluate", out, "--reference", d / "data", "--library", lib)
+    assert "foot sliding" in r.stdout and "convae space" in r.stdout
+
+
+def test_segment_prints_primitives(workdir):
+    d, _ = workdir
+    f = next((d / "data").glob("*_normal_001.bvh"))
+    r = run("segment", f)
+    assert "walk_beginLeftStance" in r.stdout or "walk_beginRightStance" in r.stdout
+    assert "clean" in r.stdout
+    js = json.loads(run("segment", f, "--json").stdout)
+    assert js["primitives"] and js["clean"] is True
+
+
+def test_clear_errors_and_exit_codes(workdir, tmp_path):
+    d, lib = workdir
+    r = run("info", tmp_path / "missing.lib", check=False)
+    assert r.returncode == 1 and "missing.lib" in r.stderr and "Traceback" not in r.stderr
+    bad = tmp_path / "bad.lib"
+    bad.write_bytes(lib.read_bytes()[:1000])
+    r = run("sample", bad, "--out", tmp_path / "o", check=False)
+    assert r.returncode == 1 and "library error" in r.stderr and "bad.lib" in r.stderr
+    r = run("sample", lib, "--style", "angry", "--out", tmp_path / "o", check=False)
+    assert r.returncode == 1 and "angry" in r.stderr and "neutral" in r.stderr
+    r = run("sample", lib, "--steps", "zero", "--out", tmp_path / "o", check=False)
+    assert r.returncode == 2 and "--steps" in r.stderr
+    r = run("sample", lib, "--path", "0,0 1", "--out", tmp_path / "o", check=False)
+    assert r.returncode == 1 and "path point 2" in r.stderr
+    r = run("train", "--data", tmp_path / "nothing", "--out", tmp_path / "x.lib", check=False)
+    assert r.returncode == 1 and "nothing" in r.stderr
+    r = run("add-style", lib, "--name", "x", "--examples", tmp_path / "nope.bvh", check=False)
+    assert r.returncode == 1 and "nope.bvh" in r.stderr
+    broken = tmp_path / "broken.bvh"
+    broken.write_text("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0\n")
+    r = run("segment", broken, check=False)
+    assert r.returncode == 1 and "broken.bvh" in r.stderr
+    r = run("frobnicate", check=False)
+    assert r.returncode == 2
