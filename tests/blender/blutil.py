@@ -81,3 +81,51 @@ def test_skeleton_motion(n_frames: int = 40, seed: int = 0):
     values = np.concatenate(cols, axis=1).astype(np.float32)
     return bvh.Motion.from_arrays(names, parents, offsets, channels, 1.0 / 24.0, values,
                                   end_site_parents=[2, 4, 6], end_site_offsets=[[0, 10, 0], [8, 0, 0], [0, 0, 12]])
+
+
+SAMPLES = ROOT / "samples" / "bvh"
+
+
+def train_tiny_library(folder: Path | None = None) -> Path:
+    """Train a tiny library (seconds) from the bundled samples, with style 'proud'."""
+    from locostyle import training
+
+    folder = folder or temp_dir()
+    neutral = sorted(SAMPLES.glob("*_walk_normal_*.bvh"))[:8]
+    path = folder / "tiny.lsl"
+    settings = training.TrainSettings.tiny()
+    training.train_library(neutral, path, action="walk", style_filter="normal", settings=settings)
+    training.add_style(path, "proud", sorted(SAMPLES.glob("*_walk_proud_*.bvh")), settings=settings)
+    return path
+
+
+def sample_positions(index: int = 0):
+    """(positions (F, 21, 3) metres Y up, frame_time) of a bundled sample walk (our FK)."""
+    from locostyle import dataset
+
+    path = sorted(SAMPLES.glob("*_walk_normal_*.bvh"))[index]
+    return dataset.load_canonical(path, units="cm")
+
+
+def expected_world(character, positions):
+    """World positions (F, 21, 3) the character's joints should have: the motion moved
+    to start over the origin facing forward, then placed by the character's root."""
+    import numpy as np
+
+    from locostyle.blender import armature as arm, crowd
+
+    local = arm.to_z_up(crowd.face_forward(positions))
+    mw = np.array(bpy.data.objects[character.root].matrix_world)
+    return local @ mw[:3, :3].T + mw[:3, 3]
+
+
+def joint_errors(obj, expected, frame_start: int, names):
+    """(F, J) distances between the armature's bone heads and ``expected`` per frame."""
+    import numpy as np
+
+    scene = bpy.context.scene
+    out = []
+    for f in range(len(expected)):
+        scene.frame_set(frame_start + f)
+        out.append(np.linalg.norm(bone_heads_world(obj, names) - expected[f], axis=1))
+    return np.array(out)

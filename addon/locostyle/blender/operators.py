@@ -175,7 +175,8 @@ class LOCOSTYLE_OT_library_new(bpy.types.Operator, ExportHelper):
 def _train_settings(settings):
     from .. import training
 
-    ts = training.TrainSettings()
+    ts = {'PAPER': training.TrainSettings, 'FAST': training.TrainSettings.fast,
+          'TINY': training.TrainSettings.tiny}[settings.quality]()
     if settings.epochs > 0:
         ts.epochs_ae = ts.epochs_vae = settings.epochs
         ts.epochs_style = settings.epochs
@@ -310,8 +311,9 @@ class LOCOSTYLE_OT_add_style(_JobOperator, bpy.types.Operator):
             raise ValueError("Give the new style a name")
         alpha = s.style_weight if s.style_weight > 0 else None
         epochs = s.epochs if s.epochs > 0 else None
+        ts = _train_settings(s)
         return lambda progress: training.add_style(path, name, examples, alpha=alpha, epochs=epochs,
-                                                   progress=progress)
+                                                   settings=ts, progress=progress)
 
     def finish(self, context, lib):
         s = _settings(context)
@@ -511,7 +513,7 @@ def character_positions(obj, frame_start: int, frame_end: int, bone_map: dict | 
     if missing:
         raise ValueError(f"armature '{obj.name}' has no bones for joints {missing}")
     pose = bake_mod.sample_pose_matrices([obj], frame_start, frame_end)[0]
-    heads = pose[:, [index[bone_map[n]] for n in names], :3, 3]
+    heads = pose[:, [index[bone_map[n]] for n in names]][:, :, :3, 3]
     local = np.array(obj.matrix_parent_inverse) @ np.array(obj.matrix_basis)
     heads = heads @ local[:3, :3].T + local[:3, 3]
     return arm.to_y_up(heads).astype(np.float32)
@@ -524,14 +526,10 @@ def export_bvh(obj, path: str, frame_start: int, frame_end: int, skeleton=None, 
 
     positions = character_positions(obj, frame_start, frame_end, bone_map)
     if skeleton is None:
-        from .. import skeleton as sk
+        from .. import pose, skeleton as sk
 
-        first = positions[0].astype(np.float64)
-        parents = np.asarray(sk.CANONICAL_PARENTS)
-        offsets = first - first[np.maximum(parents, 0)]
-        offsets[0] = first[0]
-        skeleton = SimpleNamespace(joint_names=list(sk.CANONICAL_JOINTS), parents=parents,
-                                   offsets=offsets.astype(np.float32))
+        skeleton = SimpleNamespace(joint_names=list(sk.CANONICAL_JOINTS), parents=np.asarray(sk.CANONICAL_PARENTS),
+                                   offsets=pose.rest_offsets(positions).astype(np.float32))
     scene = bpy.context.scene
     frame_time = frame_time or scene.render.fps_base / scene.render.fps
     motion = export.positions_to_motion(positions, skeleton, frame_time)

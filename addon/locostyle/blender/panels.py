@@ -71,6 +71,7 @@ class VIEW3D_PT_locostyle_train(_Panel, bpy.types.Panel):
         col.prop(s, "data_dir")
         col.prop(s, "action")
         col.prop(s, "style_filter")
+        col.prop(s, "quality")
         col.prop(s, "epochs")
         col.prop(s, "style_weight")
         col.operator("locostyle.train", icon='PLAY')

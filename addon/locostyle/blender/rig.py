@@ -106,40 +106,12 @@ def pole_positions(positions: np.ndarray, names: Sequence[str]) -> dict[str, np.
     return poles
 
 
-# rest direction of each canonical joint's offset from its parent (Y up, facing +Z, left +X)
-TPOSE_DIRECTIONS = {
-    "Spine": (0, 1, 0), "Chest": (0, 1, 0), "Neck": (0, 1, 0), "Head": (0, 1, 0),
-    "Shoulder_L": (0.35, 0.94, 0), "UpperArm_L": (1, 0, 0), "LowerArm_L": (1, 0, 0), "Hand_L": (1, 0, 0),
-    "Shoulder_R": (-0.35, 0.94, 0), "UpperArm_R": (-1, 0, 0), "LowerArm_R": (-1, 0, 0), "Hand_R": (-1, 0, 0),
-    "UpperLeg_L": (0.95, -0.3, 0), "LowerLeg_L": (0, -1, 0), "Foot_L": (0, -1, 0), "Toes_L": (0, -0.62, 0.78),
-    "UpperLeg_R": (-0.95, -0.3, 0), "LowerLeg_R": (0, -1, 0), "Foot_R": (0, -1, 0), "Toes_R": (0, -0.62, 0.78),
-}
-
-
-def tpose_heads(joint_names: Sequence[str], parents: Sequence[int], lengths: np.ndarray) -> np.ndarray:
-    """Rest joint positions (Y up, metres) of a canonical skeleton in a T-pose with the
-    given bone lengths (length of each joint's offset from its parent), feet on the floor."""
-    heads = np.zeros((len(joint_names), 3))
-    for j, (name, p) in enumerate(zip(joint_names, parents)):
-        if p >= 0:
-            d = np.asarray(TPOSE_DIRECTIONS[name], dtype=np.float64)
-            heads[j] = heads[p] + d / np.linalg.norm(d) * lengths[j]
-    heads[:, 1] -= heads[:, 1].min()
-    return heads
-
-
 def canonical_rest(skeleton) -> tuple[np.ndarray, list[int]]:
-    """Rest joint positions (Blender axes, metres) and parents of a library skeleton.
-
-    Canonical skeletons get a T-pose built from their bone lengths (BVH offsets often
-    describe a rest pose with every bone along one axis); others keep their offsets."""
+    """Rest joint positions (Blender axes, metres, lowest joint on the floor) and
+    parents of a library skeleton (its offsets are a T-pose, see ``locostyle.pose``)."""
     parents = [int(p) for p in np.asarray(skeleton.parents)]
-    names = list(skeleton.joint_names)
-    offsets = np.asarray(skeleton.offsets, dtype=np.float64)
-    if set(TPOSE_DIRECTIONS) <= set(names) and all(n in TPOSE_DIRECTIONS for i, n in enumerate(names) if parents[i] >= 0):
-        heads = tpose_heads(names, parents, np.linalg.norm(offsets, axis=1))
-    else:
-        heads = arm.rest_heads(parents, offsets)
+    heads = arm.rest_heads(parents, np.asarray(skeleton.offsets, dtype=np.float64))
+    heads[:, 1] -= heads[:, 1].min()
     return arm.to_z_up(heads), parents
 
 
@@ -205,29 +177,57 @@ def _best_twist_axis(obj: bpy.types.Object, bone: str, direction: np.ndarray) ->
 
 
 def add_constraints(obj: bpy.types.Object, bone_map: Mapping[str, str], empties: Mapping[str, bpy.types.Object],
-                    poles: Mapping[str, bpy.types.Object], rest_heads: Mapping[str, np.ndarray] | None = None) -> None:
+                    poles: Mapping[str, bpy.types.Object], rest_heads: Mapping[str, np.ndarray] | None = None,
+                    limb_mode: str | Mapping[str, str] = 'IK', exact_heads: bool = False) -> None:
     """Constrain the armature's mapped bones (canonical joint -> bone name) to follow
-    the joint empties.  ``rest_heads`` (canonical joint -> armature-space rest head)
-    picks each twist constraint's axis on armatures whose rolls we did not choose."""
+    the joint empties.
+
+    limb_mode 'IK': two-bone IK chains with pole targets for legs and arms (bone
+    lengths kept, exact for rigid motion); 'TRACK': each limb bone DAMPED_TRACKs its
+    child joint and LOCKED_TRACKs the pole (the bend plane); or a dict limb -> mode.  ``exact_heads`` adds a
+    COPY_LOCATION to its own joint on every bone, so every joint lands on its empty
+    even when the sampled bone lengths vary from frame to frame.  ``rest_heads``
+    (canonical joint -> armature-space rest head) picks each twist constraint's axis
+    on armatures whose rolls we did not choose."""
     pbones = obj.pose.bones
     if "Hips" in bone_map:
-        _constraint(pbones[bone_map["Hips"]], 'COPY_LOCATION', empties["Hips"], "LS Hips location")
-    for bone, (child, ref) in TRACKED.items():
+        _constraint(pbones[bone_map["Hips"]], 'COPY_LOCATION', empties["Hips"], "LS location")
+    if exact_heads:
+        for joint, bone in bone_map.items():
+            if joint != "Hips" and joint in empties:
+                _constraint(pbones[bone], 'COPY_LOCATION', empties[joint], "LS location")
+    modes = {limb: (limb_mode.get(limb, 'IK') if isinstance(limb_mode, Mapping) else limb_mode) for limb in LIMBS}
+    tracked = dict(TRACKED)
+    for limb, (upper, lower, end, _) in LIMBS.items():
+        if modes[limb] == 'TRACK':
+            tracked[upper] = (lower, limb)
+            tracked[lower] = (end, limb)
+    targets = dict(empties)
+    targets.update(poles)
+    for bone, (child, ref) in tracked.items():
         if bone not in bone_map or child not in empties:
             continue
         pb = pbones[bone_map[bone]]
         _constraint(pb, 'DAMPED_TRACK', empties[child], "LS track", track_axis='TRACK_Y')
-        if ref in empties:
+        if ref in targets:
             axis = 'TRACK_Z'
             if rest_heads is not None and ref in rest_heads and bone in rest_heads:
                 axis = _best_twist_axis(obj, bone_map[bone], rest_heads[ref] - rest_heads[bone])
-            _constraint(pb, 'LOCKED_TRACK', empties[ref], "LS twist", lock_axis='LOCK_Y', track_axis=axis)
+            _constraint(pb, 'LOCKED_TRACK', targets[ref], "LS twist", lock_axis='LOCK_Y', track_axis=axis)
     for limb, (upper, lower, end, _) in LIMBS.items():
-        if lower not in bone_map or end not in empties or limb not in poles:
+        if modes[limb] != 'IK' or lower not in bone_map or end not in empties or limb not in poles:
             continue
         chain = chain_length(obj, bone_map[lower], bone_map.get(upper))
         _constraint(pbones[bone_map[lower]], 'IK', empties[end], "LS IK", pole_target=poles[limb],
                     chain_count=chain, use_tail=True, use_stretch=False)
+
+
+def is_rigid(positions: np.ndarray, parents: Sequence[int], tol: float = 1e-3) -> bool:
+    """True when every bone keeps its length within ``tol`` (metres) over the clip."""
+    parents = np.asarray(parents)
+    kids = np.flatnonzero(parents >= 0)
+    lengths = np.linalg.norm(positions[:, kids] - positions[:, parents[kids]], axis=2)
+    return bool((lengths.max(axis=0) - lengths.min(axis=0)).max() <= tol)
 
 
 def chain_length(obj: bpy.types.Object, lower: str, upper: str | None) -> int:
@@ -238,33 +238,84 @@ def chain_length(obj: bpy.types.Object, lower: str, upper: str | None) -> int:
     return count if upper and bone.name == upper else 2
 
 
-def choose_pole_angles(obj: bpy.types.Object, bone_map: Mapping[str, str], empties: Mapping[str, bpy.types.Object]) -> None:
-    """Pick, per IK chain, the pole angle (0, ±90°, 180°) that puts the middle joint
-    closest to its empty on the current frame (it depends on the bones' rolls)."""
+def _limb_errors(obj, limbs, frames) -> np.ndarray:
+    """Distance of each limb's middle joint from its empty, summed over ``frames``."""
+    scene = bpy.context.scene
+    total = np.zeros(len(limbs))
+    for frame in frames:
+        if scene.frame_current != frame:
+            scene.frame_set(frame)
+        else:
+            bpy.context.view_layer.update()
+        for i, (_, bone, empty) in enumerate(limbs):
+            head = obj.matrix_world @ obj.pose.bones[bone].head
+            total[i] += (head - empty.matrix_world.translation).length
+    return total
+
+
+def choose_pole_angles(obj: bpy.types.Object, bone_map: Mapping[str, str], empties: Mapping[str, bpy.types.Object],
+                       frames: Sequence[int] | None = None, refine: bool = False) -> None:
+    """Pick, per IK chain, the pole angle that puts the middle joint (knee, elbow)
+    closest to its empty on ``frames`` (default: the current one).  It depends on the
+    bones' rolls: 0, ±90° or 180° for rigs built here; with ``refine`` (armatures we
+    did not build) a coarse 15° scan is refined by bisection to a fraction of a degree."""
     limbs = [(limb, bone_map[lower], empties[lower]) for limb, (upper, lower, end, _) in LIMBS.items()
              if lower in bone_map and lower in empties and "LS IK" in obj.pose.bones[bone_map[lower]].constraints]
     if not limbs:
         return
-    errors = np.zeros((len(POLE_ANGLES), len(limbs)))
-    for k, angle in enumerate(POLE_ANGLES):
-        for limb, bone, _ in limbs:
-            obj.pose.bones[bone].constraints["LS IK"].pole_angle = angle
-        bpy.context.view_layer.update()
-        for i, (limb, bone, empty) in enumerate(limbs):
-            head = obj.matrix_world @ obj.pose.bones[bone].head
-            errors[k, i] = (head - empty.matrix_world.translation).length
-    for i, (limb, bone, _) in enumerate(limbs):
-        obj.pose.bones[bone].constraints["LS IK"].pole_angle = POLE_ANGLES[int(np.argmin(errors[:, i]))]
+    frames = [bpy.context.scene.frame_current] if frames is None else list(frames)
+
+    def set_angles(angles):
+        for (limb, bone, _), angle in zip(limbs, angles):
+            obj.pose.bones[bone].constraints["LS IK"].pole_angle = float(angle)
+
+    candidates = np.radians(np.arange(-180.0, 180.0, 15.0)) if refine else np.array(POLE_ANGLES)
+    errors = []
+    for angle in candidates:
+        set_angles([angle] * len(limbs))
+        errors.append(_limb_errors(obj, limbs, frames))
+    best = candidates[np.argmin(np.array(errors), axis=0)]
+    if refine:
+        step = np.radians(7.5)
+        best_err = np.min(np.array(errors), axis=0)
+        for _ in range(7):
+            for sign in (-1.0, 1.0):
+                trial = best + sign * step
+                set_angles(trial)
+                err = _limb_errors(obj, limbs, frames)
+                better = err < best_err
+                best = np.where(better, trial, best)
+                best_err = np.where(better, err, best_err)
+            step *= 0.5
+    set_angles(best)
+
+
+def bent_frames(positions: np.ndarray, names: Sequence[str], count: int = 3) -> np.ndarray:
+    """Indices of the frames where the limbs are most bent (pole angles are best
+    judged there: a straight limb does not show its bend plane)."""
+    ix = _index(names)
+    bend = np.zeros(len(positions))
+    for upper, lower, end, _ in LIMBS.values():
+        a, b, c = positions[:, ix[upper]], positions[:, ix[lower]], positions[:, ix[end]]
+        axis = (c - a) / np.maximum(np.linalg.norm(c - a, axis=1, keepdims=True), 1e-12)
+        off = (b - a) - np.sum((b - a) * axis, axis=1, keepdims=True) * axis
+        bend += np.minimum(np.linalg.norm(off, axis=1), 0.1)
+    return np.sort(np.argsort(-bend)[:count])
 
 
 def create_character(name: str, skeleton, positions_y_up: np.ndarray, frame_start: int = 1,
                      location=(0.0, 0.0, 0.0), heading: float = 0.0, collection=None,
                      body: bool = True, template: bpy.types.Object | None = None,
-                     body_template: bpy.types.Mesh | None = None, tune_poles: bool = True) -> Character:
+                     body_template: bpy.types.Mesh | None = None, tune_poles: bool = True,
+                     limb_mode: str = 'AUTO') -> Character:
     """One position-driven character from sampled positions (F, J, 3) in metres, Y up.
 
+    limb_mode: 'IK' (two-bone IK chains with poles, bone lengths kept), 'TRACK'
+    (every joint exactly on its sample: COPY_LOCATION + DAMPED/LOCKED_TRACK on every
+    bone) or 'AUTO': IK when the sampled bone lengths are constant (within 1 mm),
+    TRACK otherwise (generated motion lets bone lengths breathe by a few mm).
     ``template`` (an armature of the same skeleton) and ``body_template`` (its body
-    mesh) are reused as data when given, which makes crowds cheap to build."""
+    mesh) are reused as data when given."""
     collection = collection or bpy.context.scene.collection
     names = list(skeleton.joint_names)
     positions = arm.to_z_up(positions_y_up)
@@ -296,7 +347,11 @@ def create_character(name: str, skeleton, positions_y_up: np.ndarray, frame_star
     for e in created:
         e["locostyle_target"] = root.name
     bone_map = {n: n for n in names}
-    add_constraints(obj, bone_map, empties, {k: empties[k] for k in poles})
+    if limb_mode == 'AUTO':
+        limb_mode = 'IK' if is_rigid(positions, [int(p) for p in np.asarray(skeleton.parents)]) else 'TRACK'
+    add_constraints(obj, bone_map, empties, {k: empties[k] for k in poles}, limb_mode=limb_mode,
+                    exact_heads=limb_mode == 'TRACK')
+    obj["locostyle_limb_mode"] = limb_mode
     if tune_poles:
         scene = bpy.context.scene
         scene.frame_set(frame_start)
@@ -367,9 +422,23 @@ def drive_armature(target: bpy.types.Object, bone_map: Mapping[str, str], positi
     mapped = {j: b for j, b in bone_map.items() if b in target.pose.bones}
     for pb in target.pose.bones:
         pb.rotation_mode = 'QUATERNION'
-    add_constraints(target, mapped, empties, {k: empties[k] for k in poles}, rest_heads=rest)
+    modes = {}
+    if all(n in rest for n in names):
+        # rest-pose pole positions pick the twist axes; a limb that is straight in the
+        # rest pose cannot show the IK solver its bend: aim its bones instead
+        rest_arr = np.array([rest[n] for n in names])
+        for limb, pole in pole_positions(rest_arr[None], names).items():
+            rest[limb] = pole[0]
+        for limb, (upper, lower, end, _) in LIMBS.items():
+            u, l, e = rest[upper], rest[lower], rest[end]
+            cos = np.dot(l - u, e - l) / max(np.linalg.norm(l - u) * np.linalg.norm(e - l), 1e-12)
+            modes[limb] = 'TRACK' if cos > np.cos(np.radians(3.0)) else 'IK'
+    add_constraints(target, mapped, empties, {k: empties[k] for k in poles}, rest_heads=rest,
+                    limb_mode=modes or 'IK')
+    target["locostyle_limb_mode"] = ",".join(f"{k}:{v}" for k, v in modes.items())
+    frames = [frame_start + int(f) for f in bent_frames(positions, names)]
+    choose_pole_angles(target, mapped, empties, frames, refine=True)
     bpy.context.scene.frame_set(frame_start)
-    choose_pole_angles(target, mapped, empties)
     return Character(root.name, target.name, [e.name for e in empties.values()], None)
 
 
