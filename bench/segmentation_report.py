@@ -51,6 +51,7 @@ def run(mocap: Path, turns: bool):
         files += sorted(mocap.glob("dataset-2_walk-turn-*.bvh"))
     durations = collections.defaultdict(list)
     style_steps = collections.defaultdict(list)
+    duty = collections.defaultdict(list)
     per_content = collections.defaultdict(collections.Counter)
     problems, reasons = [], collections.Counter()
     transitions = collections.Counter()
@@ -72,6 +73,9 @@ def run(mocap: Path, turns: bool):
         cnt["one sequence"] += len(sg.sequences(a.primitives)) == 1
         cnt["clean"] += a.clean
         cnt["primitives"] += len(a.primitives)
+        cs = a.contacts
+        duty[(action, info["style"])].append(
+            (cs.mean(), cs.all(axis=1).mean(), (~cs.any(axis=1)).mean()))
         for q in a.primitives:
             durations[q.name].append(q.duration)
             if "_begin" not in q.name and "_end" not in q.name:
@@ -108,7 +112,7 @@ def run(mocap: Path, turns: bool):
         drift_end.append(err[-1].max() * 100)
         drift_max.append(err.max() * 100)
     elapsed = time.time() - t0
-    return dict(files=files, durations=durations, style_steps=style_steps,
+    return dict(files=files, durations=durations, style_steps=style_steps, duty=duty,
                 per_content=per_content, problems=problems, reasons=reasons,
                 transitions=transitions, drift_end=np.array(drift_end),
                 drift_max=np.array(drift_max), frames=frames, elapsed=elapsed,
@@ -121,8 +125,8 @@ def tables(r) -> str:
              f"`bench/segmentation_report.py` over {len(r['files'])} files of ../shared/mocap "
              f"({r['frames']:,} frames; walk, walk-turn-left/right and run; all seven styles), "
              f"{r['elapsed']:.0f} s on the shared 2-core machine (loaded by other work). "
-             "Contacts: ankle or toe within 4 cm of its rest level and slower than 0.35 m/s "
-             "(leaves contact above 7 cm or 0.55 m/s). A step runs from one foot's touchdown "
+             "Contacts: ankle or toe within 4 cm of its rest level and slower than 0.50 m/s "
+             "(leaves contact above 7 cm or 0.60 m/s). A step runs from one foot's touchdown "
              "to the other's and is named after the stance foot (the foot that touched down).",
              "", "| primitive | instances | mean s | std s | min s | max s |",
              "|---|---:|---:|---:|---:|---:|"]
@@ -167,12 +171,16 @@ def tables(r) -> str:
     else:
         lines += ["", "No file has a segmentation problem (every file alternates its feet, "
                   "no step is shorter than 0.12 s or longer than 1.5 s)."]
-    lines += ["", "Fixed while checking: `dataset-2_walk-turn-right_masculine_006.bvh` had a "
+    lines += ["", "Tuning, on all files: (1) `dataset-2_walk-turn-right_masculine_006.bvh` had a "
               "repeated right touchdown (frames 30 and 72): a pivot turn where the left toe "
               "slid 5 cm above its rest level at up to 0.64 m/s while the heel swung round; "
-              "with an exit speed of 0.70 m/s the toe never left contact and the left step "
-              "was lost. Exit speed 0.55 m/s splits it into two steps; over all files it adds "
-              "only those steps (0.50 m/s adds one more elsewhere) and no new problem."]
+              "with an exit speed of 0.70 m/s the toe never left contact and the left step was "
+              "lost; any exit speed up to 0.60 m/s splits it into its two steps. (2) With "
+              "0.35/0.55 m/s (enter/exit) walks showed 0.8% of frames with no foot planted "
+              "(impossible in a walk) and only 5.6% double support: touchdowns were seen a "
+              "frame late. 0.50/0.60 m/s gives 0.2% and 8.2% with no new problem, runs keep "
+              "0.0% double support, and planted-foot sliding grows only from 4.7 to 5.0 cm/s "
+              "(walk). 0.60/0.70 brings the pivot failure back."]
     lines += ["", "Mean steady-step duration per style (s): how timing depends on style.", "",
               "| style | walk | run |", "|---|---:|---:|"]
     styles = sorted({s for _, s in r["style_steps"]})
@@ -182,6 +190,18 @@ def tables(r) -> str:
         lines.append(f"| {s} | {np.mean(w):.3f} ({len(w)}) | {np.mean(u):.3f} ({len(u)}) |"
                      if w and u else f"| {s} | {np.mean(w) if w else 0:.3f} | "
                      f"{np.mean(u) if u else 0:.3f} |")
+    lines += ["", "Contacts per style (fraction of frames): each foot planted (duty factor, mean "
+              "of both feet), both feet planted (double support), no foot planted (flight). "
+              "In every style walks keep double support and (almost) no flight, runs the "
+              "reverse; elderly runs are jogs with short flights.", "",
+              "| style | walk planted | walk double | walk flight | run planted | run double | "
+              "run flight |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for s in styles:
+        row = [s]
+        for act in ("walk", "run"):
+            v = np.array(r["duty"].get((act, s), [(0, 0, 0)])).mean(axis=0)
+            row += [f"{v[0]:.2f}", f"{v[1]:.2f}", f"{v[2]:.2f}"]
+        lines.append("| " + " | ".join(row) + " |")
     de, dm = r["drift_end"], r["drift_max"]
     lines += ["", "Features -> positions round trip over whole files (world positions rebuilt "
               "by integrating the root velocities from the first frame's ground position and "

@@ -10,8 +10,11 @@ filled, then contacts shorter than ``min_contact`` frames are dropped (runs touc
 the clip's ends are kept: they may be cut by the clip).
 
 The defaults come from ../shared/mocap: standing and stance joints move below 0.1 m/s
-(walk) and 0.3 m/s (run, the foot rolls), swinging feet above 1.5 m/s; see
-bench/RESULTS.md (pipeline) for the check over all walk and run files.
+(walk) and 0.3 m/s (run, the foot rolls), swinging feet above 1.5 m/s. Enter/exit speeds
+of 0.50/0.60 m/s catch touchdowns on the frame they happen (walks then keep double
+support and no flight frames, runs the reverse) and still release a toe that pivots
+on the ground during a turn; see bench/RESULTS.md (pipeline) for the check over all
+walk and run files.
 """
 from __future__ import annotations
 
@@ -30,8 +33,8 @@ class ContactParams:
     """Thresholds of the contact detector (metres, m/s, frames)."""
     enter_height: float = 0.04
     exit_height: float = 0.07
-    enter_speed: float = 0.35
-    exit_speed: float = 0.55
+    enter_speed: float = 0.50
+    exit_speed: float = 0.60
     min_contact: int = 3
     min_gap: int = 3
     rest_percentile: float = 5.0

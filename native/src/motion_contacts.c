@@ -13,8 +13,8 @@ void ls_contact_params_default(ls_contact_params *p)
     if (!p) return;
     p->enter_height = 0.04;
     p->exit_height = 0.07;
-    p->enter_speed = 0.35;
-    p->exit_speed = 0.55;
+    p->enter_speed = 0.50;
+    p->exit_speed = 0.60;
     p->min_contact = 3;
     p->min_gap = 3;
     p->rest_percentile = 5.0;
