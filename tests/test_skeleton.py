@@ -91,6 +91,14 @@ def test_cmu_names_map_automatically_and_units_detected():
     assert np.allclose(pos_cm, pos, atol=1e-5)
     pos_in, _ = dataset.load_canonical(motion, units="inch")
     assert pos_in[0, 0, 1] == pytest.approx(0.95 * 0.0254, rel=1e-5)
+    # cgspeed's CMU BVH files use the CMU length unit (0.0254 / 0.45 m, legs ~15 units)
+    cmu_units = build_motion(cmu_joints(), scale=1 / (0.0254 / 0.45))
+    assert dataset.detect_scale(cmu_units) == pytest.approx(0.0254 / 0.45)
+    assert np.allclose(dataset.load_canonical(cmu_units)[0], pos, atol=1e-5)
+    inches = build_motion(cmu_joints(), scale=1 / 0.0254)
+    assert dataset.detect_scale(inches) == pytest.approx(0.0254)
+    with pytest.raises(ValueError, match="unknown units"):
+        dataset.load_canonical(motion, units="furlong")
 
 
 def test_mixamo_names_with_namespace_prefix():

@@ -3,9 +3,12 @@
 ``load_canonical(path_or_motion)`` reads a BVH file (``locostyle.bvh``), maps its
 skeleton onto the canonical joints (``locostyle.skeleton``) and converts file units to
 metres. Units: ``units="auto"`` (default) decides from the rest-pose leg length
-(hip to ankle, about 0.8-0.9 m for an adult): below 3 units it is metres, below 300
-centimetres, else millimetres; inches (or any other scale) must be given explicitly,
-``units="inch"`` or ``units=0.0254`` (metres per file unit).
+(hip to ankle, about 0.8-0.9 m for an adult): the first of metres, centimetres,
+millimetres, CMU units (the CMU ASF/BVH length unit, 0.0254 / 0.45 m: cgspeed's CMU
+BVH files have legs of about 15 units) and inches that puts the leg between 0.4 and
+1.3 m; if none does, below 3 units is metres, below 300 centimetres, else millimetres.
+Any scale can be given explicitly: ``units="inch"`` or ``units=0.0254`` (metres per
+file unit).
 """
 from __future__ import annotations
 
@@ -16,7 +19,10 @@ import numpy as np
 
 from . import skeleton as sk
 
-UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "in": 0.0254}
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "in": 0.0254,
+               "cmu": 0.0254 / 0.45}
+AUTO_UNITS = ("m", "cm", "mm", "cmu", "inch")
+LEG_RANGE = (0.4, 1.3)   # plausible hip-to-ankle length in metres
 
 
 def detect_scale(motion, indices: np.ndarray | None = None) -> float:
@@ -29,6 +35,9 @@ def detect_scale(motion, indices: np.ndarray | None = None) -> float:
     if leg <= 0 or not np.isfinite(leg):
         # No usable rest pose: fall back on the hips' height range in the motion.
         leg = float(np.ptp(motion.positions()[:, indices[sk.HIPS], 1])) or 1.0
+    for unit in AUTO_UNITS:
+        if LEG_RANGE[0] <= leg * UNIT_SCALES[unit] <= LEG_RANGE[1]:
+            return UNIT_SCALES[unit]
     if leg < 3.0:
         return 1.0
     if leg < 300.0:
