@@ -1,0 +1,189 @@
+"""Batch crowds for technical animators and render farms.
+
+    blender -b --python-exit-code 1 --python-expr "from locostyle.blender import batch; batch.main()" -- \\
+        --library LIB --style S --count 50 --out crowd.blend \\
+        [--render DIR --engine WORKBENCH|CYCLES --frames A-B]
+
+Works with the add-on installed (``--addons locostyle``) and straight from a checkout
+(``PYTHONPATH=addon blender -b --python-use-system-env ...``).  Prints one progress
+line per stage; a render farm splits the work with ``--frames``.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from typing import Sequence
+
+import bpy
+
+
+def log(message: str) -> None:
+    print(f"[locostyle] {message}", flush=True)
+
+
+def parse_styles(text: str) -> list[tuple[str, float]]:
+    """'proud' or a mix 'proud:2,elderly:1' -> [(style, weight), ...]."""
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        name, _, weight = part.partition(":")
+        out.append((name.strip(), float(weight) if weight else 1.0))
+    if not out:
+        raise argparse.ArgumentTypeError(f"no style in '{text}'")
+    return out
+
+
+def parse_frames(text: str) -> tuple[int, int]:
+    """'A-B' (inclusive) or a single frame 'A'."""
+    a, _, b = text.partition("-")
+    try:
+        start, end = int(a), int(b or a)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--frames expects A-B, got '{text}'") from None
+    if end < start:
+        raise argparse.ArgumentTypeError(f"--frames: end {end} before start {start}")
+    return start, end
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="locostyle batch", description="Build (and render) a LocoStyle crowd")
+    p.add_argument("--library", required=True, help="style library file")
+    p.add_argument("--style", type=parse_styles, default=[("neutral", 1.0)],
+                   help="a style or a weighted mix 'proud:2,elderly:1'")
+    p.add_argument("--count", type=int, default=10)
+    p.add_argument("--out", required=True, help=".blend file to write")
+    p.add_argument("--layout", default="GRID", choices=["LINE", "GRID", "RANDOM", "CURVE"])
+    p.add_argument("--curve", default=None, help="curve object for --layout CURVE (in --scene-file)")
+    p.add_argument("--scene-file", default=None, help="start from this .blend instead of an empty scene")
+    p.add_argument("--spacing", type=float, default=1.5)
+    p.add_argument("--area", type=float, nargs=2, default=(10.0, 10.0))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=10)
+    p.add_argument("--duration", type=float, default=0.0, help="seconds (overrides --steps)")
+    p.add_argument("--time-offset", type=int, default=0)
+    p.add_argument("--variation", type=float, default=0.05)
+    p.add_argument("--action", default="walk")
+    p.add_argument("--no-body", action="store_true")
+    p.add_argument("--keep-rig", action="store_true", help="keep the empties and constraints after baking")
+    p.add_argument("--render", default=None, metavar="DIR", help="render frames into DIR")
+    p.add_argument("--engine", default="WORKBENCH", choices=["WORKBENCH", "CYCLES", "EEVEE"])
+    p.add_argument("--frames", type=parse_frames, default=None, help="A-B: the frames to render")
+    p.add_argument("--samples", type=int, default=16, help="Cycles samples")
+    p.add_argument("--resolution", type=int, nargs=2, default=(640, 360))
+    return p
+
+
+def script_args(argv: Sequence[str] | None = None) -> list[str]:
+    argv = list(sys.argv if argv is None else argv)
+    return argv[argv.index("--") + 1:] if "--" in argv else []
+
+
+def ensure_registered() -> None:
+    """Register the add-on when it is not enabled (running from a checkout)."""
+    if not hasattr(bpy.types.Scene, "locostyle"):
+        import locostyle
+
+        locostyle.register()
+
+
+def clear_scene() -> None:
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj, do_unlink=True)
+
+
+def stage_for_render(rigs, engine: str, resolution, samples: int) -> None:
+    """Ground, sun and a camera that sees the whole crowd."""
+    from mathutils import Vector
+
+    scene = bpy.context.scene
+    points = [r.parent.matrix_world.translation if r.parent else r.matrix_world.translation for r in rigs]
+    lo = Vector((min(p.x for p in points), min(p.y for p in points), 0.0))
+    hi = Vector((max(p.x for p in points), max(p.y for p in points), 0.0))
+    centre = (lo + hi) / 2 + Vector((0.0, 0.0, 0.9))
+    extent = max((hi - lo).length, 3.0)
+    if "LS_ground" not in bpy.data.objects:
+        mesh = bpy.data.meshes.new("LS_ground")
+        s = extent * 2 + 10
+        mesh.from_pydata([(-s, -s, 0), (s, -s, 0), (s, s, 0), (-s, s, 0)], [], [(0, 1, 2, 3)])
+        ground = bpy.data.objects.new("LS_ground", mesh)
+        ground.location = (centre.x, centre.y, 0.0)
+        scene.collection.objects.link(ground)
+    sun = bpy.data.objects.new("LS_sun", bpy.data.lights.new("LS_sun", 'SUN'))
+    sun.rotation_euler = (math.radians(50), 0.0, math.radians(30))
+    scene.collection.objects.link(sun)
+    cam = bpy.data.objects.new("LS_camera", bpy.data.cameras.new("LS_camera"))
+    scene.collection.objects.link(cam)
+    cam.location = centre + Vector((0.0, -1.3 * extent - 4.0, 0.6 * extent + 2.0))
+    cam.rotation_euler = (centre - cam.location).to_track_quat('-Z', 'Y').to_euler()
+    scene.camera = cam
+    scene.render.engine = {"WORKBENCH": "BLENDER_WORKBENCH", "CYCLES": "CYCLES", "EEVEE": "BLENDER_EEVEE"}[engine]
+    scene.render.resolution_x, scene.render.resolution_y = resolution
+    scene.render.resolution_percentage = 100
+    if engine == "CYCLES":
+        scene.cycles.samples = samples
+        scene.cycles.use_denoising = False  # Debian's Blender has no OpenImageDenoise
+        scene.cycles.device = 'CPU'
+
+
+def render_frames(directory: str, start: int, end: int) -> list[str]:
+    scene = bpy.context.scene
+    os.makedirs(directory, exist_ok=True)
+    written = []
+    for k, frame in enumerate(range(start, end + 1)):
+        scene.frame_set(frame)
+        path = os.path.join(os.path.abspath(directory), f"frame_{frame:04d}.png")
+        scene.render.filepath = path
+        t0 = time.perf_counter()
+        bpy.ops.render.render(write_still=True)
+        written.append(path)
+        log(f"rendered frame {frame} ({k + 1}/{end - start + 1}) in {time.perf_counter() - t0:.1f} s -> {path}")
+    return written
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point (arguments after ``--``); exits non-zero on errors so
+    ``--python-exit-code`` reports them."""
+    args = build_parser().parse_args(script_args(argv))
+    t0 = time.perf_counter()
+    ensure_registered()
+    import locostyle.blender as lsb
+
+    if args.scene_file:
+        bpy.ops.wm.open_mainfile(filepath=args.scene_file)
+        ensure_registered()
+    else:
+        clear_scene()
+    library = os.path.abspath(args.library)
+    log(f"library {library}, styles {args.style}, {args.count} characters, layout {args.layout}")
+    last = [-1.0]
+
+    def progress(stage: str, fraction: float) -> None:
+        if fraction - last[0] >= 0.1 or fraction >= 1.0 or stage.startswith("baked"):
+            last[0] = fraction
+            log(f"{stage} ({fraction * 100:.0f}%)")
+
+    rigs = lsb.generate(library=library, style=args.style, count=args.count, layout=args.layout, seed=args.seed,
+                        steps=args.steps, duration=args.duration, spacing=args.spacing, area=tuple(args.area),
+                        curve=args.curve, time_offset=args.time_offset, variation=args.variation,
+                        body=not args.no_body, bake=True, remove_drivers=not args.keep_rig,
+                        action=args.action, progress=progress)
+    scene = bpy.context.scene
+    scene.locostyle.library_path = library
+    log(f"{len(rigs)} characters, frames {scene.frame_start}-{scene.frame_end}, "
+        f"{time.perf_counter() - t0:.1f} s")
+    if args.render:
+        stage_for_render(rigs, args.engine, args.resolution, args.samples)
+    out = os.path.abspath(args.out)
+    os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+    bpy.ops.wm.save_as_mainfile(filepath=out)
+    log(f"saved {out}")
+    if args.render:
+        start, end = args.frames or (scene.frame_start, scene.frame_end)
+        render_frames(args.render, start, end)
+    log(f"done in {time.perf_counter() - t0:.1f} s")
+    return 0

@@ -1,0 +1,78 @@
+"""Batch crowds, training operators (headless: synchronous) and the worker-thread job."""
+import os
+
+import bpy
+
+import blutil
+
+
+def test_batch_builds_saves_and_renders():
+    from locostyle.blender import batch
+
+    folder = blutil.temp_dir()
+    lib = blutil.train_tiny_library(folder)
+    out, frames = folder / "crowd.blend", folder / "frames"
+    assert batch.main(["blender", "--", "--library", str(lib), "--style", "proud:1,neutral:1", "--count", "3",
+                       "--steps", "4", "--layout", "GRID", "--out", str(out), "--render", str(frames),
+                       "--engine", "WORKBENCH", "--frames", "5-6", "--resolution", "160", "90"]) == 0
+    assert out.is_file() and sorted(os.listdir(frames)) == ["frame_0005.png", "frame_0006.png"]
+    assert all((frames / f).stat().st_size > 1000 for f in os.listdir(frames))
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    rigs = [o for o in bpy.data.objects if o.type == 'ARMATURE']
+    assert len(rigs) == 3 and all(r.animation_data and r.animation_data.action for r in rigs)
+    styles = sorted(r.parent["locostyle_style"] for r in rigs)
+    assert styles in (["neutral", "proud", "proud"], ["neutral", "neutral", "proud"])
+    # the empties and constraints were removed after baking
+    assert not [o for o in bpy.data.objects if o.get("locostyle_target")]
+
+
+def test_train_and_add_style_operators_headless():
+    blutil.enable_addon()
+    folder = blutil.temp_dir()
+    s = bpy.context.scene.locostyle
+    s.data_dir = str(blutil.SAMPLES)
+    s.library_path = str(folder / "ops.lsl")
+    s.quality = 'TINY'
+    assert bpy.ops.locostyle.train() == {'FINISHED'}
+    assert (folder / "ops.lsl").is_file()
+    assert [st.name for st in s.styles] == ["neutral"] and "joints" in s.library_info
+    s.new_style = "tired"
+    s.style_examples = str(sorted(blutil.SAMPLES.glob("*_walk_tired_*.bvh"))[0])
+    assert bpy.ops.locostyle.add_style() == {'FINISHED'}
+    assert [st.name for st in s.styles] == ["neutral", "tired"]
+    assert s.styles["tired"].n_clips == 1 and "tired" in s.styles["tired"].clips
+    # generate through the panel's operator
+    s.style, s.count, s.steps = "tired", 2, 4
+    assert bpy.ops.locostyle.generate() == {'FINISHED'}
+    assert len([o for o in bpy.data.objects if o.type == 'ARMATURE']) == 2
+
+
+def test_worker_job_runs_training_off_the_main_thread_and_cancels():
+    import threading
+
+    import locostyle
+    from locostyle import training
+    from locostyle.blender import jobs
+
+    folder = blutil.temp_dir()
+    files = sorted(blutil.SAMPLES.glob("*_walk_normal_*.bvh"))[:6]
+    threads = set()
+
+    def work(progress):
+        def spy(stage, fraction, message):
+            threads.add(threading.current_thread().name)
+            return progress(stage, fraction, message)
+        return training.train_library(files, folder / "bg.lsl", settings=training.TrainSettings.tiny(),
+                                      progress=spy)
+
+    job = jobs.Job("train", work).start()
+    job.join(120)
+    assert job.done and job.error is None and (folder / "bg.lsl").is_file()
+    assert threads == {"locostyle-train"} and job.snapshot()[1] > 0.99
+    # cancelling: the callback answers True, the core raises Cancelled, nothing is written
+    job = jobs.Job("train", lambda progress: training.train_library(
+        files, folder / "never.lsl", settings=training.TrainSettings.tiny(epochs_ae=200), progress=progress))
+    job.cancel()
+    job.start().join(120)
+    assert isinstance(job.error, locostyle.Cancelled), job.error_text
+    assert not (folder / "never.lsl").exists()
