@@ -367,19 +367,72 @@ ls_adam_step ls_adam_coeffs(const ls_adam *opt, long t, float gscale, float l1)
     return s;
 }
 
-void ls_adam_update(float *p, const float *g, float *m, float *v, size_t n, const ls_adam_step *s)
+/* The element update, written once; the vector paths below perform exactly
+ * the same IEEE operations in the same order (no FMA), so every path gives
+ * bit-identical results and training repeats across machines' SIMD widths. */
+static inline void adam_scalar(float *p, const float *g, float *m, float *v, size_t i0, size_t n,
+                               const ls_adam_step *s)
 {
     const float b1 = s->beta1, b2 = s->beta2, ob1 = 1.0f - s->beta1, ob2 = 1.0f - s->beta2;
-    const float a = s->a, e = s->e, gs = s->gscale, l1 = s->l1;
+    for (size_t i = i0; i < n; i++) {
+        float gg = s->gscale * g[i];
+        if (s->l1 != 0.0f) gg += p[i] > 0.0f ? s->l1 : (p[i] < 0.0f ? -s->l1 : 0.0f);
+        float mm = b1 * m[i] + ob1 * gg;
+        float vv = b2 * v[i] + ob2 * (gg * gg);
+        m[i] = mm;
+        v[i] = vv;
+        p[i] = p[i] - (s->a * mm) / (sqrtf(vv) + s->e);
+    }
+}
+
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+#define LS_HAVE_AVX_DISPATCH 1
+__attribute__((target("avx"))) static size_t adam_avx(float *p, const float *g, float *m,
+                                                      float *v, size_t n, const ls_adam_step *s)
+{
+    const __m256 vb1 = _mm256_set1_ps(s->beta1), vb2 = _mm256_set1_ps(s->beta2),
+                 vob1 = _mm256_set1_ps(1.0f - s->beta1), vob2 = _mm256_set1_ps(1.0f - s->beta2),
+                 va = _mm256_set1_ps(s->a), ve = _mm256_set1_ps(s->e),
+                 vgs = _mm256_set1_ps(s->gscale), vl1 = _mm256_set1_ps(s->l1),
+                 zero = _mm256_setzero_ps();
+    int l1 = s->l1 != 0.0f;
     size_t i = 0;
+    for (; i + 8 <= n; i += 8) {
+        __m256 pp = _mm256_loadu_ps(p + i);
+        __m256 gg = _mm256_mul_ps(vgs, _mm256_loadu_ps(g + i));
+        if (l1) {
+            __m256 sg = _mm256_sub_ps(_mm256_and_ps(_mm256_cmp_ps(pp, zero, _CMP_GT_OQ), vl1),
+                                      _mm256_and_ps(_mm256_cmp_ps(pp, zero, _CMP_LT_OQ), vl1));
+            gg = _mm256_add_ps(gg, sg);
+        }
+        __m256 mm = _mm256_add_ps(_mm256_mul_ps(vb1, _mm256_loadu_ps(m + i)), _mm256_mul_ps(vob1, gg));
+        __m256 vv = _mm256_add_ps(_mm256_mul_ps(vb2, _mm256_loadu_ps(v + i)),
+                                  _mm256_mul_ps(vob2, _mm256_mul_ps(gg, gg)));
+        _mm256_storeu_ps(m + i, mm);
+        _mm256_storeu_ps(v + i, vv);
+        pp = _mm256_sub_ps(pp, _mm256_div_ps(_mm256_mul_ps(va, mm), _mm256_add_ps(_mm256_sqrt_ps(vv), ve)));
+        _mm256_storeu_ps(p + i, pp);
+    }
+    return i;
+}
+#endif
+
+void ls_adam_update(float *p, const float *g, float *m, float *v, size_t n, const ls_adam_step *s)
+{
+    size_t i = 0;
+#ifdef LS_HAVE_AVX_DISPATCH
+    if (__builtin_cpu_supports("avx")) i = adam_avx(p, g, m, v, n, s);
+#endif
 #ifdef LS_HAVE_SSE2
-    const __m128 vb1 = _mm_set1_ps(b1), vb2 = _mm_set1_ps(b2), vob1 = _mm_set1_ps(ob1),
-                 vob2 = _mm_set1_ps(ob2), va = _mm_set1_ps(a), ve = _mm_set1_ps(e),
-                 vgs = _mm_set1_ps(gs), vl1 = _mm_set1_ps(l1), zero = _mm_setzero_ps();
+    const __m128 vb1 = _mm_set1_ps(s->beta1), vb2 = _mm_set1_ps(s->beta2),
+                 vob1 = _mm_set1_ps(1.0f - s->beta1), vob2 = _mm_set1_ps(1.0f - s->beta2),
+                 va = _mm_set1_ps(s->a), ve = _mm_set1_ps(s->e), vgs = _mm_set1_ps(s->gscale),
+                 vl1 = _mm_set1_ps(s->l1), zero = _mm_setzero_ps();
     for (; i + 4 <= n; i += 4) {
         __m128 pp = _mm_loadu_ps(p + i);
         __m128 gg = _mm_mul_ps(vgs, _mm_loadu_ps(g + i));
-        if (l1 != 0.0f) {
+        if (s->l1 != 0.0f) {
             __m128 sg = _mm_sub_ps(_mm_and_ps(_mm_cmpgt_ps(pp, zero), vl1),
                                    _mm_and_ps(_mm_cmplt_ps(pp, zero), vl1));
             gg = _mm_add_ps(gg, sg);
@@ -393,15 +446,7 @@ void ls_adam_update(float *p, const float *g, float *m, float *v, size_t n, cons
         _mm_storeu_ps(p + i, pp);
     }
 #endif
-    for (; i < n; i++) {
-        float gg = gs * g[i];
-        if (l1 != 0.0f) gg += p[i] > 0.0f ? l1 : (p[i] < 0.0f ? -l1 : 0.0f);
-        float mm = b1 * m[i] + ob1 * gg;
-        float vv = b2 * v[i] + ob2 * (gg * gg);
-        m[i] = mm;
-        v[i] = vv;
-        p[i] = p[i] - (a * mm) / (sqrtf(vv) + e);
-    }
+    adam_scalar(p, g, m, v, i, n, s);
 }
 
 void ls_adam_update_2d(float *p, const float *g, float *m, float *v, int rows, int cols, int ld,

@@ -29,7 +29,9 @@
 
 #define MAX_LAYERS (2 * LS_VAE_MAX_HIDDEN + 3)
 #define CHUNK 256 /* rows per forward chunk in encode/decode/sample */
-#define BLOCK_FLOATS 65536 /* weight-gradient block of the fused update (256 KB) */
+#ifndef BLOCK_FLOATS
+#define BLOCK_FLOATS 262144 /* weight-gradient block of the fused update (1 MB; 64K-1M measured alike, 16K slower) */
+#endif
 
 typedef struct vae_layer {
     int in, out;

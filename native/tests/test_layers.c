@@ -384,6 +384,21 @@ static void test_adam_matches_reference(void)
         }
     }
     for (int i = 0; i < n; i++) CHECK_NEAR(p[i], pr[i], 1e-5);
+    /* the SIMD paths (one call over 37 values) and the scalar path (one call
+     * per value) give bit-identical results */
+    {
+        float a[37], b[37], ga[37], ma[37] = {0}, va[37] = {0}, mb[37] = {0}, vb[37] = {0};
+        fill_uniform(a, 37, &r, -1, 1);
+        memcpy(b, a, sizeof a);
+        for (int t = 1; t <= 3; t++) {
+            fill_uniform(ga, 37, &r, -1, 1);
+            ls_adam_step s = ls_adam_coeffs(&opt, t, 0.7f, 0.003f);
+            ls_adam_update(a, ga, ma, va, 37, &s);
+            for (int i = 0; i < 37; i++) ls_adam_update(b + i, ga + i, mb + i, vb + i, 1, &s);
+        }
+        CHECK(memcmp(a, b, sizeof a) == 0 && memcmp(ma, mb, sizeof ma) == 0 &&
+              memcmp(va, vb, sizeof va) == 0);
+    }
     /* the first step moves every parameter by about lr */
     float q[4] = {0.5f, -0.5f, 0.1f, 2}, gq[4] = {1, -3, 0.2f, -0.01f}, mq[4] = {0}, vq[4] = {0};
     ls_adam_step s = ls_adam_coeffs(&opt, 1, 1.0f, 0.0f);
