@@ -56,7 +56,9 @@ def run(mocap: Path, turns: bool):
     problems, reasons = [], collections.Counter()
     transitions = collections.Counter()
     drift_end, drift_max, frames = [], [], 0
-    speeds0, speeds1, resample_err, turn_err = [], [], [], []
+    speeds0, speeds1 = [], []
+    resample_err = {"linear": [], "path": []}
+    turn_err = {"linear": [], "path": []}
     t0 = time.time()
     for path in files:
         info = dataset.parse_name(path)
@@ -90,12 +92,13 @@ def run(mocap: Path, turns: bool):
         feat_full = fe.positions_to_features(pos, ft)
         for q in a.primitives:
             clip = feat_full[q.start:q.end + 1]
-            res = windows.resample(clip, 60)
             x_o = fe.features_to_positions(clip, ft)[-1, 0]
-            x_r = fe.features_to_positions(res, windows.clip_frame_time(q.duration, 60))[-1, 0]
-            resample_err.append(np.hypot(x_o[0] - x_r[0], x_o[2] - x_r[2]) * 100)
-            turn_err.append(abs(np.degrees((clip[:-1, 65].sum() * ft) -
-                                           res[:-1, 65].sum() * q.duration / 59)))
+            for key, res in (("linear", windows.resample(clip, 60)),
+                             ("path", windows.resample_clip(clip, 60, ft))):
+                x_r = fe.features_to_positions(res, windows.clip_frame_time(q.duration, 60))[-1, 0]
+                resample_err[key].append(np.hypot(x_o[0] - x_r[0], x_o[2] - x_r[2]) * 100)
+                turn_err[key].append(abs(np.degrees((clip[:-1, 65].sum() * ft) -
+                                                    res[:-1, 65].sum() * q.duration / 59)))
         if not a.clean:
             why = list(a.problems) + mid_walk_reason(a, speed[0], speed[-1])
             for w in why:
@@ -117,7 +120,8 @@ def run(mocap: Path, turns: bool):
                 transitions=transitions, drift_end=np.array(drift_end),
                 drift_max=np.array(drift_max), frames=frames, elapsed=elapsed,
                 speeds0=np.array(speeds0), speeds1=np.array(speeds1),
-                resample_err=np.array(resample_err), turn_err=np.array(turn_err))
+                resample_err={k: np.array(v) for k, v in resample_err.items()},
+                turn_err={k: np.array(v) for k, v in turn_err.items()})
 
 
 def tables(r) -> str:
@@ -203,6 +207,7 @@ def tables(r) -> str:
             row += [f"{v[0]:.2f}", f"{v[1]:.2f}", f"{v[2]:.2f}"]
         lines.append("| " + " | ".join(row) + " |")
     de, dm = r["drift_end"], r["drift_max"]
+    re, te = r["resample_err"], r["turn_err"]
     lines += ["", "Features -> positions round trip over whole files (world positions rebuilt "
               "by integrating the root velocities from the first frame's ground position and "
               f"heading): end-point error max {de.max():.2e} cm (mean {de.mean():.2e}), "
@@ -210,12 +215,15 @@ def tables(r) -> str:
               "differences (in the local frame at the midpoint heading) and the integration "
               "(double precision in C) uses the same scheme, so only float32 rounding "
               "remains.",
-              "", "Resampling every instance to 60 frames (linear, played back with frame_time = "
-              "duration / 59) and integrating its velocities: root end-point error versus the "
-              f"original frames mean {r['resample_err'].mean():.2f} cm, 95th percentile "
-              f"{np.percentile(r['resample_err'], 95):.2f} cm, max {r['resample_err'].max():.2f} "
-              f"cm; turning error mean {r['turn_err'].mean():.2f} deg, max "
-              f"{r['turn_err'].max():.2f} deg.",
+              "", "Resampling every instance to 60 frames (played back with frame_time = "
+              "duration / 59) and integrating its velocities, root end-point error versus "
+              "the original frames: interpolating the velocity channels linearly "
+              f"(`windows.resample`) gives mean {re['linear'].mean():.2f} cm, 95th percentile "
+              f"{np.percentile(re['linear'], 95):.2f} cm, max {re['linear'].max():.2f} cm "
+              f"(turning: mean {te['linear'].mean():.2f} deg, max {te['linear'].max():.2f} deg); "
+              "interpolating the integrated path and differentiating again "
+              "(`windows.resample_clip`, what `segmentation.extract_instances` uses) gives "
+              f"max {re['path'].max():.1e} cm and {te['path'].max():.1e} deg.",
               "", "Transitions seen (for the motion graph): " +
               ", ".join(f"{a.split('_')[1]} -> {b.split('_')[1]} ({a.split('_')[0]}) x{n}"
                         for (a, b), n in sorted(r["transitions"].items())), "", SUB_END]

@@ -117,8 +117,12 @@ def test_extract_instances_and_dataset():
     clips, durs = inst["walk_rightStance"]
     assert clips.shape == (2, 60, 66) and durs.shape == (2,)
     q = [p for p in prims if p.name == "walk_rightStance"][0]
-    assert np.allclose(clips[0, 0], feat[q.start], atol=1e-6)
-    assert np.allclose(clips[0, -1], feat[q.end], atol=1e-6)
+    assert np.allclose(clips[0, 0, :63], feat[q.start, :63], atol=1e-6)
+    assert np.allclose(clips[0, -1, :63], feat[q.end, :63], atol=1e-6)
+    # the resampled step covers the same ground when played back over its duration
+    orig = fe.features_to_positions(feat[q.start:q.end + 1], dt)[-1, 0]
+    back = fe.features_to_positions(clips[0], durs[0] / 59)[-1, 0]
+    assert np.abs(orig - back).max() < 1e-4 and abs(orig[2]) > 0.2
     inst2, seqs, trans = sg.segment_dataset([(pos, dt), (pos[45:120], dt)], "walk")
     assert inst2["walk_rightStance"][0].shape[0] >= 3
     assert seqs[0][0] == "walk_beginLeftStance" and seqs[0][-1] == "walk_endRightStance"

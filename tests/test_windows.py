@@ -66,3 +66,23 @@ def test_resampled_velocities_keep_the_trajectory():
     b = fe.features_to_positions(res, windows.clip_frame_time(duration, 60))[-1, 0]
     assert np.hypot(a[0] - b[0], a[2] - b[2]) < 1e-4
     assert windows.clip_frame_time(duration, 60) == pytest.approx(duration / 59)
+
+
+def test_resample_clip_keeps_the_path_exactly(mocap_dir):
+    from locostyle import dataset
+    pos, ft = dataset.load_canonical(mocap_dir / "dataset-2_walk-turn-left_normal_001.bvh")
+    feat = fe.positions_to_features(pos, ft)
+    worst_linear = worst_exact = 0.0
+    for start in range(0, len(feat) - 20, 7):
+        clip = feat[start:start + 17]
+        dur = 16 * ft
+        a = fe.features_to_positions(clip, ft)
+        lin = fe.features_to_positions(windows.resample(clip, 60), dur / 59)
+        ex = windows.resample_clip(clip, 60, ft)
+        b = fe.features_to_positions(ex, dur / 59)
+        worst_linear = max(worst_linear, np.abs(lin[-1] - a[-1]).max())
+        worst_exact = max(worst_exact, np.abs(b[-1] - a[-1]).max())
+        assert np.allclose(ex[:, :63], windows.resample(clip, 60)[:, :63])
+    assert worst_exact < 1e-4 < worst_linear
+    with pytest.raises(ValueError):
+        windows.resample_clip(feat[:1], 60, ft)

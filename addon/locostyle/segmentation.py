@@ -235,14 +235,16 @@ def transitions(primitives: Sequence[Primitive]) -> List[Tuple[str, str]]:
 def extract_instances(features, primitives: Sequence[Primitive], length: int = 60
                       ) -> Dict[str, Tuple[np.ndarray, np.ndarray]]:
     """{name: (clips float32 (n, length, 66), durations float64 (n,) seconds)}: every
-    primitive's frames start..end resampled to `length` frames. Play a resampled clip
+    primitive's frames start..end resampled to `length` frames with
+    ``windows.resample_clip`` (the root path is kept exactly). Play a resampled clip
     back with frame_time = duration / (length - 1)."""
     feat = fe._check_features(features)
     groups: Dict[str, list] = {}
     for q in primitives:
         if q.end >= feat.shape[0] or q.start < 0 or q.end <= q.start:
             raise ValueError(f"primitive {q} lies outside the clip of {feat.shape[0]} frames")
-        clip = windows.resample(feat[q.start:q.end + 1], length)
+        clip = windows.resample_clip(feat[q.start:q.end + 1], length,
+                                     q.duration / (q.end - q.start))
         groups.setdefault(q.name, []).append((clip, q.duration))
     return {k: (np.stack([c for c, _ in v]).astype(np.float32),
                 np.array([d for _, d in v], dtype=np.float64)) for k, v in groups.items()}

@@ -3,7 +3,9 @@
 ``make_windows(features)`` cuts (F, 66) frames into 60-frame windows with 30 frames of
 overlap (window k covers frames 30k .. 30k + 59); a recording shorter than one window
 gives none (``pad=True`` pads it with its last frame instead). ``resample(clip, n)``
-stretches a clip to n frames by linear interpolation in time, both end frames kept.
+stretches a clip to n frames by linear interpolation in time, both end frames kept;
+``resample_clip(clip, n, frame_time)`` does the same for a 66-number feature clip while
+keeping its root path exactly (the primitive instances are resampled with it).
 
 Angles: the 66-number frame holds no absolute angle (the heading lives only as the
 turning *rate*, rad/s, which interpolates linearly like the velocities); channels that
@@ -64,6 +66,54 @@ def resample(clip, n_out: int = WINDOW, angle_channels: Sequence[int] | None = N
     ang = None if not angle_channels else np.ascontiguousarray(angle_channels, dtype=np.int32)
     from . import _native
     _native.motion_resample(x, x.shape[0], x.shape[1], out, n_out, ang)
+    return out
+
+
+def _integrate_root(clip: np.ndarray, frame_time: float):
+    """Root ground path (x, z) and unwrapped heading of a feature clip, starting at the
+    origin facing +z, with the midpoint rule of locostyle.features."""
+    f = clip.astype(np.float64)
+    w = f[:, 65] * frame_time
+    h = np.concatenate([[0.0], np.cumsum(w[:-1])])
+    hm = h[:-1] + 0.5 * w[:-1]
+    vx, vz = f[:-1, 63] * frame_time, f[:-1, 64] * frame_time
+    dx = vx * np.cos(hm) + vz * np.sin(hm)
+    dz = -vx * np.sin(hm) + vz * np.cos(hm)
+    x = np.concatenate([[0.0], np.cumsum(dx)])
+    z = np.concatenate([[0.0], np.cumsum(dz)])
+    return x, z, h
+
+
+def resample_clip(clip, n_out: int, frame_time: float) -> np.ndarray:
+    """Resample a (n_in, 66) feature clip recorded at frame_time to n_out frames that
+    play back with ``frame_time * (n_in - 1) / (n_out - 1)`` (same duration), keeping
+    its path: the root trajectory (ground position and unwrapped heading, an angle) is
+    integrated, interpolated linearly in time and differentiated again with the same
+    midpoint rule, so the resampled clip ends exactly where the original ends; the
+    body-local joint channels are interpolated linearly. (``resample`` interpolates
+    the velocity channels directly, which drifts by a few millimetres per step.)"""
+    x = np.ascontiguousarray(clip, dtype=np.float32)
+    if x.ndim != 2 or x.shape[1] != 66 or x.shape[0] < 2:
+        raise ValueError(f"clip must be (frames >= 2, 66), got shape {x.shape}")
+    if n_out < 2:
+        raise ValueError(f"n_out must be >= 2, got {n_out}")
+    if not frame_time > 0:
+        raise ValueError(f"frame_time must be positive, got {frame_time}")
+    n_in = x.shape[0]
+    out = resample(x, n_out)
+    rx, rz, rh = _integrate_root(x, frame_time)
+    t_in = np.arange(n_in, dtype=np.float64)
+    t_out = np.linspace(0.0, n_in - 1.0, n_out)
+    nx, nz, nh = (np.interp(t_out, t_in, v) for v in (rx, rz, rh))
+    dt = frame_time * (n_in - 1) / (n_out - 1)
+    hm = 0.5 * (nh[:-1] + nh[1:])
+    dx, dz = np.diff(nx), np.diff(nz)
+    vel = np.empty((n_out, 3))
+    vel[:-1, 0] = (dx * np.cos(hm) - dz * np.sin(hm)) / dt
+    vel[:-1, 1] = (dx * np.sin(hm) + dz * np.cos(hm)) / dt
+    vel[:-1, 2] = np.diff(nh) / dt
+    vel[-1] = vel[-2]
+    out[:, 63:] = vel.astype(np.float32)
     return out
 
 
