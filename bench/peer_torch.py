@@ -91,17 +91,18 @@ def vae_loss(model, x, target=None, alpha=200.0):
     return loss
 
 
-def _time_steps(step, n_steps: int, warmup: int = 2) -> float:
+def _time_steps(step, n_steps: int, warmup: int = 2) -> tuple:
+    """(wall seconds, process CPU seconds) of n_steps calls after a warm-up."""
     for _ in range(warmup):
         step()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(n_steps):
         step()
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
-def bench_vae_train(batch: int, style: bool, n_steps: int, seed: int = 0) -> float:
-    """Samples per second of (C)VAE training at this batch size."""
+def bench_vae_train(batch: int, style: bool, n_steps: int, seed: int = 0) -> tuple:
+    """Samples per second of (C)VAE training at this batch size: (by wall time, by CPU time)."""
     torch.manual_seed(seed)
     model = VAE()
     opt = torch.optim.Adam(model.parameters(), lr=1e-4)
@@ -118,12 +119,12 @@ def bench_vae_train(batch: int, style: bool, n_steps: int, seed: int = 0) -> flo
         loss.backward()
         opt.step()
 
-    dt = _time_steps(step, n_steps)
-    return batch * n_steps / dt
+    dt, ct = _time_steps(step, n_steps)
+    return batch * n_steps / dt, batch * n_steps / ct
 
 
-def bench_convae_train(batch: int, n_steps: int, seed: int = 0) -> float:
-    """Clips per second of ConvAE training at this batch size."""
+def bench_convae_train(batch: int, n_steps: int, seed: int = 0) -> tuple:
+    """Clips per second of ConvAE training at this batch size: (by wall time, by CPU time)."""
     torch.manual_seed(seed)
     model = ConvAE()
     model.train()
@@ -138,49 +139,57 @@ def bench_convae_train(batch: int, n_steps: int, seed: int = 0) -> float:
         loss.backward()
         opt.step()
 
-    dt = _time_steps(step, n_steps)
-    return batch * n_steps / dt
+    dt, ct = _time_steps(step, n_steps)
+    return batch * n_steps / dt, batch * n_steps / ct
 
 
-def bench_sample(n_clips: int = 1000, repeats: int = 3, seed: int = 0) -> float:
-    """Seconds to sample n clips: z ~ N(0, I) -> VAE decoder -> conv decoder (best of repeats)."""
+def bench_sample(n_clips: int = 1000, repeats: int = 3, seed: int = 0) -> tuple:
+    """Seconds to sample n clips: z ~ N(0, I) -> VAE decoder -> conv decoder, best of
+    repeats after a warm-up: (wall, CPU)."""
     torch.manual_seed(seed)
     vae, ae = VAE().eval(), ConvAE().eval()
-    best = float("inf")
+    best, best_cpu = float("inf"), float("inf")
     with torch.no_grad():
         for _ in range(repeats + 1):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             z = torch.randn(n_clips, LATENT)
             y = vae.decode(z).view(n_clips, TIME, FILTERS).transpose(1, 2)
             x = ae.decode(y)
-            dt = time.perf_counter() - t0
-            best = min(best, dt)
+            best = min(best, time.perf_counter() - t0)
+            best_cpu = min(best_cpu, time.process_time() - c0)
     assert x.shape == (n_clips, CHANNELS, WINDOW)
-    return best
+    return best, best_cpu
 
 
-def bench_sgemm(n: int = 1024, repeats: int = 5) -> float:
+def bench_sgemm(n: int = 1024, repeats: int = 5) -> tuple:
+    """GFLOP/s of an n^3 sgemm: (by wall time, by CPU time)."""
     a, b = torch.randn(n, n), torch.randn(n, n)
     torch.mm(a, b)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(repeats):
         torch.mm(a, b)
-    return 2.0 * n ** 3 * repeats / (time.perf_counter() - t0) / 1e9
+    flop = 2.0 * n ** 3 * repeats / 1e9
+    return flop / (time.perf_counter() - t0), flop / (time.process_time() - c0)
 
 
 def run(quick: bool = False, threads: int = 1) -> dict:
-    """All peer figures (keys with the peer_ prefix)."""
+    """All peer figures (keys with the peer_ prefix; by wall time, and by process CPU
+    time under "peer_cpu_time", which is what a quiet machine would show for 1 thread)."""
     setup_threads(threads)
     k = 1 if quick else 4
-    r = {
-        "peer_cvae_train_b32_samples_per_s": bench_vae_train(32, True, 10 * k),
-        "peer_cvae_train_b128_samples_per_s": bench_vae_train(128, True, 3 * k),
-        "peer_vae_train_b32_samples_per_s": bench_vae_train(32, False, 10 * k),
-        "peer_convae_train_b64_clips_per_s": bench_convae_train(64, 2 * k),
-        "peer_sample_1000_s": bench_sample(1000, repeats=1 if quick else 3),
-        "peer_sgemm_gflops": bench_sgemm(),
+    pairs = {
+        "cvae_train_b32_samples_per_s": bench_vae_train(32, True, 10 * k),
+        "cvae_train_b128_samples_per_s": bench_vae_train(128, True, 3 * k),
+        "vae_train_b32_samples_per_s": bench_vae_train(32, False, 10 * k),
+        "convae_train_b64_clips_per_s": bench_convae_train(64, 2 * k),
+        "sample_1000_s": bench_sample(1000, repeats=1 if quick else 3),
+        "sgemm_gflops": bench_sgemm(),
     }
+    r = {"peer_" + key: wall for key, (wall, _) in pairs.items()}
+    cpu = {key: c for key, (_, c) in pairs.items()}
     r["peer_paper_workload_s"] = 749 * 300 / r["peer_cvae_train_b32_samples_per_s"]
+    cpu["paper_workload_s"] = 749 * 300 / cpu["cvae_train_b32_samples_per_s"]
+    r["peer_cpu_time"] = cpu
     r["peer_torch_version"] = torch.__version__
     return r
 

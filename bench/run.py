@@ -59,38 +59,45 @@ def sample_flop_per_clip() -> float:
     return 2.0 * sum(a * b for a, b in zip(dec[:-1], dec[1:])) + 2.0 * WINDOW * CHANNELS * FILTERS * KERNEL
 
 
-def best_of(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+class Clock:
+    """Wall and process-CPU seconds of a block (1 thread: CPU time ~ a quiet machine's wall time)."""
+
+    def __enter__(self):
+        self.t0, self.c0 = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc):
+        self.wall = time.perf_counter() - self.t0
+        self.cpu = time.process_time() - self.c0
+        return False
 
 
-def bench_cvae(batch: int, n: int, epochs: int, style: bool = True) -> float:
+def bench_cvae(batch: int, n: int, epochs: int, style: bool = True) -> tuple:
+    """(C)VAE training samples per second: (by wall time, by CPU time)."""
     rng = np.random.default_rng(0)
     x = (rng.standard_normal((n, INPUT_DIM), dtype=np.float32) * 0.5)
     v = nn.VAE(INPUT_DIM, HIDDEN, LATENT, seed=0)
     target = nn.gram_mean(rng.standard_normal((4, TIME, FILTERS), dtype=np.float32)) if style else None
     st = nn.StyleTarget(gram=target, alpha=200.0) if style else None
     v.train(x[: batch * 2], epochs=1, batch_size=batch, learning_rate=1e-4, style=st)  # warm-up
-    t0 = time.perf_counter()
-    v.train(x, epochs=epochs, batch_size=batch, learning_rate=1e-4, style=st, threads=1)
-    return n * epochs / (time.perf_counter() - t0)
+    with Clock() as c:
+        v.train(x, epochs=epochs, batch_size=batch, learning_rate=1e-4, style=st, threads=1)
+    return n * epochs / c.wall, n * epochs / c.cpu
 
 
-def bench_convae(batch: int, n: int, epochs: int) -> float:
+def bench_convae(batch: int, n: int, epochs: int) -> tuple:
+    """ConvAE training clips per second: (by wall time, by CPU time)."""
     rng = np.random.default_rng(0)
     x = rng.standard_normal((n, WINDOW, CHANNELS), dtype=np.float32)
     m = nn.ConvAE(CHANNELS, FILTERS, KERNEL, WINDOW, 0.25, seed=0)
     m.train(x[: batch * 2], epochs=1, batch_size=batch, learning_rate=1e-5)  # warm-up
-    t0 = time.perf_counter()
-    m.train(x, epochs=epochs, batch_size=batch, learning_rate=1e-5, threads=1)
-    return n * epochs / (time.perf_counter() - t0)
+    with Clock() as c:
+        m.train(x, epochs=epochs, batch_size=batch, learning_rate=1e-5, threads=1)
+    return n * epochs / c.wall, n * epochs / c.cpu
 
 
-def bench_sample(n: int, repeats: int) -> float:
+def bench_sample(n: int, repeats: int) -> tuple:
+    """Seconds to sample n clips (VAE prior -> VAE decoder -> conv decoder), best of repeats."""
     v = nn.VAE(INPUT_DIM, HIDDEN, LATENT, seed=0)
     m = nn.ConvAE(CHANNELS, FILTERS, KERNEL, WINDOW, 0.25, seed=0)
     feat = np.empty((n, INPUT_DIM), np.float32)
@@ -101,15 +108,25 @@ def bench_sample(n: int, repeats: int) -> float:
         m.decode(feat.reshape(n, TIME, FILTERS), out=out)
 
     run()
-    return best_of(run, repeats)
+    best = (float("inf"), float("inf"))
+    for _ in range(repeats):
+        with Clock() as c:
+            run()
+        best = (min(best[0], c.wall), min(best[1], c.cpu))
+    return best
 
 
-def bench_sgemm(n: int = 1024, repeats: int = 5) -> float:
+def bench_sgemm(n: int = 1024, repeats: int = 5) -> tuple:
+    """GFLOP/s of an n^3 sgemm through numpy (the same OpenBLAS, 1 thread)."""
     a = np.random.default_rng(0).standard_normal((n, n), dtype=np.float32)
     b = a.T.copy()
     a @ b
-    dt = best_of(lambda: a @ b, repeats)
-    return 2.0 * n ** 3 / dt / 1e9
+    best = (float("inf"), float("inf"))
+    for _ in range(repeats):
+        with Clock() as c:
+            a @ b
+        best = (min(best[0], c.wall), min(best[1], c.cpu))
+    return 2.0 * n ** 3 / best[0] / 1e9, 2.0 * n ** 3 / best[1] / 1e9
 
 
 def guarded(name: str, fn, notes: list):
@@ -120,22 +137,45 @@ def guarded(name: str, fn, notes: list):
         return None
 
 
+def derived(r: dict) -> dict:
+    """GFLOP/s and the paper's workload from the measured rates."""
+    c, a = r.get("cvae_train_b32_samples_per_s"), r.get("convae_train_b64_clips_per_s")
+    return {"cvae_gflops": c * vae_flop_per_sample(True) / 1e9 if c else None,
+            "convae_gflops": a * convae_flop_per_clip() / 1e9 if a else None,
+            "paper_workload_s": PAPER_CLIPS * PAPER_EPOCHS / c if c else None}
+
+
 def run_ours(quick: bool) -> tuple:
+    """Our figures by wall time, the same by CPU time, and notes on missing functions."""
     notes: list = []
     k = 1 if quick else 3
-    r = {}
-    r["cvae_train_b32_samples_per_s"] = guarded("cvae b32", lambda: bench_cvae(32, 256 if quick else 749, k), notes)
-    r["cvae_train_b128_samples_per_s"] = guarded("cvae b128", lambda: bench_cvae(128, 512 if quick else 1024, k), notes)
-    r["vae_train_b32_samples_per_s"] = guarded("vae b32", lambda: bench_cvae(32, 256 if quick else 749, k, False), notes)
-    r["convae_train_b64_clips_per_s"] = guarded("convae b64", lambda: bench_convae(64, 128 if quick else 512, k), notes)
-    r["sample_1000_s"] = guarded("sample", lambda: bench_sample(1000, 1 if quick else 3), notes)
-    r["sgemm_gflops"] = bench_sgemm()
-    c = r["cvae_train_b32_samples_per_s"]
-    r["cvae_gflops"] = c * vae_flop_per_sample(True) / 1e9 if c else None
-    a = r["convae_train_b64_clips_per_s"]
-    r["convae_gflops"] = a * convae_flop_per_clip() / 1e9 if a else None
-    r["paper_workload_s"] = PAPER_CLIPS * PAPER_EPOCHS / c if c else None
-    return r, notes
+    pairs = {
+        "cvae_train_b32_samples_per_s": guarded("cvae b32", lambda: bench_cvae(32, 256 if quick else 749, k), notes),
+        "cvae_train_b128_samples_per_s": guarded("cvae b128", lambda: bench_cvae(128, 512 if quick else 1024, k), notes),
+        "vae_train_b32_samples_per_s": guarded("vae b32", lambda: bench_cvae(32, 256 if quick else 749, k, False), notes),
+        "convae_train_b64_clips_per_s": guarded("convae b64", lambda: bench_convae(64, 128 if quick else 512, k), notes),
+        "sample_1000_s": guarded("sample", lambda: bench_sample(1000, 1 if quick else 3), notes),
+        "sgemm_gflops": bench_sgemm(),
+    }
+    wall = {key: (v[0] if v else None) for key, v in pairs.items()}
+    cpu = {key: (v[1] if v else None) for key, v in pairs.items()}
+    wall.update(derived(wall))
+    cpu.update(derived(cpu))
+    return wall, cpu, notes
+
+
+def best(a: dict, b: dict) -> dict:
+    """Per key the better of two runs (higher rates, lower times)."""
+    out = dict(a)
+    for key, v in b.items():
+        if isinstance(v, dict):
+            out[key] = best(a.get(key, {}), v)
+        elif isinstance(v, (int, float)) and isinstance(a.get(key), (int, float)) and not isinstance(v, bool):
+            lower = key.endswith("_s")
+            out[key] = min(a[key], v) if lower else max(a[key], v)
+        elif a.get(key) is None:
+            out[key] = v
+    return out
 
 
 def run_peer(quick: bool) -> dict:
@@ -182,17 +222,34 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run, noisier)")
     ap.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     ap.add_argument("--no-peer", action="store_true", help="skip the PyTorch peer")
+    ap.add_argument("--repeat", type=int, default=None,
+                    help="alternate ours and the peer this many times and keep the best of each "
+                         "(default 1 with --quick, else 2)")
     args = ap.parse_args()
+    repeat = args.repeat or (1 if args.quick else 2)
     t0 = time.time()
-    ours, notes = run_ours(args.quick)
-    peer = {} if args.no_peer else run_peer(args.quick)
-    r = {**ours, **peer}
+    r: dict = {}
+    notes: list = []
+    for _ in range(repeat):
+        wall, cpu, notes = run_ours(args.quick)
+        run = {**wall, "cpu_time": cpu}
+        if not args.no_peer:
+            peer = run_peer(args.quick)
+            run.update(peer)
+            run["cpu_time"].update({"peer_" + k: v for k, v in peer.pop("peer_cpu_time", {}).items()})
+            run.pop("peer_cpu_time", None)
+        r = best(r, run) if r else run
     r["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}"
     r["quick"] = args.quick
+    r["repeat"] = repeat
     r["elapsed_s"] = time.time() - t0
     if notes:
         r["notes"] = notes
+    print("By wall-clock time (best of", repeat, "runs):")
     print(table(r))
+    print()
+    print("By process CPU time (1 thread: close to a quiet machine's wall time):")
+    print(table(r["cpu_time"]))
     for n in notes:
         print("note:", n)
     print(f"machine: {r['machine']} (1-minute load average at the end), {r['elapsed_s']:.0f} s")
