@@ -279,3 +279,16 @@ def test_convae_training_lowers_loss_deterministically_and_cancels():
     with pytest.raises(locostyle.Cancelled):
         m.train(x, epochs=5, batch_size=16, progress=lambda e, s, n, l: calls.append((e, s, n, len(l))) or s == 4)
     assert calls[-1] == (0, 4, 8, 1)
+
+
+def test_two_threads_repeat_exactly_and_match_one_thread_closely():
+    x = toy_gaussian(n=256, d=64, k=4)
+    params = []
+    for threads in (2, 2, 1):
+        v = nn.VAE(input_dim=64, hidden=(128, 64), latent=4, seed=1)
+        v.train(x, epochs=3, batch_size=64, learning_rate=1e-3, seed=2, threads=threads)
+        params.append(v.params.copy())
+    np.testing.assert_array_equal(params[0], params[1])
+    np.testing.assert_allclose(params[0], params[2], atol=1e-3)
+    with pytest.raises(ValueError, match="threads"):
+        nn.VAE(input_dim=4, hidden=(4,), latent=2).sample(2, threads=0)
