@@ -129,6 +129,47 @@ def bench_sgemm(n: int = 1024, repeats: int = 5) -> tuple:
     return 2.0 * n ** 3 / best[0] / 1e9, 2.0 * n ** 3 / best[1] / 1e9
 
 
+def gemm_seconds(shapes, repeats: int = 3) -> float:
+    """Best-of time of numpy/OpenBLAS sgemms of these (m, k, n) shapes, counted with multiplicity."""
+    rng = np.random.default_rng(0)
+    total = 0.0
+    for (m, k, n), count in shapes:
+        a = rng.standard_normal((m, k), dtype=np.float32)
+        b = rng.standard_normal((k, n), dtype=np.float32)
+        a @ b
+        t = float("inf")
+        for _ in range(repeats):
+            with Clock() as c:
+                a @ b
+            t = min(t, c.cpu)
+        total += t * count
+    return total
+
+
+def cvae_gemm_shapes(batch: int):
+    """The GEMMs of one CVAE training step (dense layers forward, weight and input grads;
+    the per-sample Gram forward and backward)."""
+    layers = list(zip([INPUT_DIM, *HIDDEN], [*HIDDEN, 2 * LATENT]))
+    layers += list(zip([LATENT, *HIDDEN[::-1]], [*HIDDEN[::-1], INPUT_DIM]))
+    shapes = []
+    for i, (fan_in, fan_out) in enumerate(layers):
+        shapes.append(((batch, fan_in, fan_out), 1))       # forward
+        shapes.append(((fan_out, batch, fan_in), 1))       # weight gradient
+        if i > 0:
+            shapes.append(((batch, fan_out, fan_in), 1))   # input gradient
+    shapes.append(((FILTERS, TIME, FILTERS), batch))       # Gram forward, per sample
+    shapes.append(((TIME, FILTERS, FILTERS), batch))       # Gram backward, per sample
+    return shapes
+
+
+def convae_gemm_shapes(batch: int):
+    """The GEMMs of one ConvAE training step with the convolutions as im2col GEMMs."""
+    rows = batch * WINDOW
+    return [((rows, KERNEL * CHANNELS, FILTERS), 1), ((FILTERS, rows, KERNEL * CHANNELS), 1),  # encoder
+            ((rows, KERNEL * FILTERS, CHANNELS), 1), ((CHANNELS, rows, KERNEL * FILTERS), 1),  # decoder
+            ((rows, CHANNELS, KERNEL * FILTERS), 1)]                                          # decoder dx
+
+
 def guarded(name: str, fn, notes: list):
     try:
         return fn()
@@ -157,6 +198,10 @@ def run_ours(quick: bool) -> tuple:
         "sample_1000_s": guarded("sample", lambda: bench_sample(1000, 1 if quick else 3), notes),
         "sgemm_gflops": bench_sgemm(),
     }
+    # what the same GEMMs cost alone (numpy on the same OpenBLAS): the ceiling of a step
+    gem = {"cvae_b32_gemm_only_samples_per_s": 32 / gemm_seconds(cvae_gemm_shapes(32)),
+           "convae_b64_gemm_only_clips_per_s": 64 / gemm_seconds(convae_gemm_shapes(64))}
+    pairs.update({k: (v, v) for k, v in gem.items()})
     wall = {key: (v[0] if v else None) for key, v in pairs.items()}
     cpu = {key: (v[1] if v else None) for key, v in pairs.items()}
     wall.update(derived(wall))
@@ -204,16 +249,18 @@ def table(r: dict) -> str:
         ("sample 1000 clips (s)", "sample_1000_s", False, ">= 1.3x"),
         ("paper workload 749x300 b32 (s)", "paper_workload_s", False, "< 120 s"),
         ("sgemm 1024^3 (GFLOP/s)", "sgemm_gflops", True, ""),
+        ("CVAE b32, its GEMMs alone (samples/s)", "cvae_b32_gemm_only_samples_per_s", True, "ceiling"),
+        ("ConvAE b64, its GEMMs alone (clips/s)", "convae_b64_gemm_only_clips_per_s", True, "ceiling"),
     ]
-    lines = [f"{'work':34s} {'ours':>10s} {'peer':>10s} {'ratio':>7s}  goal", "-" * 72]
+    lines = [f"{'work':40s} {'ours':>10s} {'peer':>10s} {'ratio':>7s}  goal", "-" * 78]
     for label, key, higher, goal in rows:
         ours, peer = r.get(key), r.get("peer_" + key)
         ratio = None
         if ours and peer:
             ratio = ours / peer if higher else peer / ours
-        lines.append(f"{label:34s} {fmt(ours):>10s} {fmt(peer):>10s} {fmt(ratio, 'x'):>7s}  {goal}")
-    lines.append(f"{'CVAE GFLOP/s (ours)':34s} {fmt(r.get('cvae_gflops')):>10s}")
-    lines.append(f"{'ConvAE GFLOP/s (ours)':34s} {fmt(r.get('convae_gflops')):>10s}")
+        lines.append(f"{label:40s} {fmt(ours):>10s} {fmt(peer):>10s} {fmt(ratio, 'x'):>7s}  {goal}")
+    lines.append(f"{'CVAE GFLOP/s (ours)':40s} {fmt(r.get('cvae_gflops')):>10s}")
+    lines.append(f"{'ConvAE GFLOP/s (ours)':40s} {fmt(r.get('convae_gflops')):>10s}")
     return "\n".join(lines)
 
 
