@@ -304,11 +304,11 @@ static int parse_hierarchy(ls_bvh_file *f, ls_error *err)
             line_rest(c, &nm, &nlen, &brace);
             if (nlen == 0) {
                 token e = {nm, 0, kw_line, 0};
-                                FAILX(err, c, &e, "a joint name after %s", is_root ? "ROOT" : "JOINT");
+                FAILX(err, c, &e, "a joint name after %s", is_root ? "ROOT" : "JOINT");
             }
             if (nlen > LS_BVH_MAX_NAME) {
                 token e = {nm, nlen, kw_line, 0};
-                                FAILX(err, c, &e, "a joint name of at most %d bytes", LS_BVH_MAX_NAME);
+                FAILX(err, c, &e, "a joint name of at most %d bytes", LS_BVH_MAX_NAME);
             }
             if (f->n_joints >= LS_BVH_MAX_JOINTS) {
                 rc = ls_error_set(err, LS_ERR_LIMIT,
@@ -328,7 +328,7 @@ static int parse_hierarchy(ls_bvh_file *f, ls_error *err)
             if (!brace) {
                 t = next_token(c);
                 if (!(t.len == 1 && t.s[0] == '{')) {
-                                        FAILX(err, c, &t, "'{' opening joint '%s'", f->names[f->n_joints - 1]);
+                    FAILX(err, c, &t, "'{' opening joint '%s'", f->names[f->n_joints - 1]);
                 }
             }
             int32_t c2 = cap_stack;
@@ -347,37 +347,37 @@ static int parse_hierarchy(ls_bvh_file *f, ls_error *err)
         const char *jn = f->names[j];
         if (ieq(t.s, t.len, "OFFSET")) {
             if (o->has_offset) {
-                                FAILX(err, c, &t, "one OFFSET per joint (joint '%s' has a second one)", jn);
+                FAILX(err, c, &t, "one OFFSET per joint (joint '%s' has a second one)", jn);
             }
             o->has_offset = 1;
             rc = parse_offset(c, f->offsets + 3 * j, "joint", jn, err);
             if (rc) goto out;
         } else if (ieq(t.s, t.len, "CHANNELS")) {
             if (o->has_channels) {
-                                FAILX(err, c, &t, "one CHANNELS line per joint (joint '%s' has a second one)",
+                FAILX(err, c, &t, "one CHANNELS line per joint (joint '%s' has a second one)",
                          jn);
             }
             if (o->has_children) {
-                                FAILX(err, c, &t, "CHANNELS of joint '%s' before its child joints", jn);
+                FAILX(err, c, &t, "CHANNELS of joint '%s' before its child joints", jn);
             }
             o->has_channels = 1;
             token tn = next_token(c);
             int64_t k;
             if (token_count(&tn, &k) || k > 6) {
-                                FAILX(err, c, &tn, "a channel count 0..6 after CHANNELS (joint '%s')", jn);
+                FAILX(err, c, &tn, "a channel count 0..6 after CHANNELS (joint '%s')", jn);
             }
             unsigned seen = 0;
             for (int64_t i = 0; i < k; i++) {
                 token tc = next_token(c);
                 int code = tc.eof ? -1 : ls_bvh_channel_code(tc.s, tc.len);
                 if (code < 0) {
-                                        FAILX(err, c, &tc,
+                    FAILX(err, c, &tc,
                              "a channel name (Xposition Yposition Zposition Xrotation Yrotation "
                              "Zrotation) for channel %d of %d of joint '%s'",
                              (int)i + 1, (int)k, jn);
                 }
                 if (seen & (1u << code)) {
-                                        FAILX(err, c, &tc, "each channel once (joint '%s' repeats it)", jn);
+                    FAILX(err, c, &tc, "each channel once (joint '%s' repeats it)", jn);
                 }
                 seen |= 1u << code;
                 f->channel_types[6 * j + i] = (uint8_t)code;
@@ -388,16 +388,16 @@ static int parse_hierarchy(ls_bvh_file *f, ls_error *err)
             int64_t kw_line = t.line;
             token ts = next_token(c);
             if (!ieq(ts.s, ts.len, "Site")) {
-                                FAILX(err, c, &ts, "'Site' after 'End' (End Site in joint '%s')", jn);
+                FAILX(err, c, &ts, "'Site' after 'End' (End Site in joint '%s')", jn);
             }
             o->has_children = 1;
             token tb = next_token(c);
             if (!(tb.len == 1 && tb.s[0] == '{')) {
-                                FAILX(err, c, &tb, "'{' opening the End Site of joint '%s'", jn);
+                FAILX(err, c, &tb, "'{' opening the End Site of joint '%s'", jn);
             }
             token to = next_token(c);
             if (!ieq(to.s, to.len, "OFFSET")) {
-                                FAILX(err, c, &to, "OFFSET in the End Site of joint '%s'", jn);
+                FAILX(err, c, &to, "OFFSET in the End Site of joint '%s'", jn);
             }
             if (f->n_end_sites >= LS_BVH_MAX_END_SITES) {
                 rc = ls_error_set(err, LS_ERR_LIMIT,
@@ -417,12 +417,12 @@ static int parse_hierarchy(ls_bvh_file *f, ls_error *err)
             f->n_end_sites++;
             token tc = next_token(c);
             if (!(tc.len == 1 && tc.s[0] == '}')) {
-                                FAILX(err, c, &tc, "'}' closing the End Site of joint '%s' (opened at line %lld)",
+                FAILX(err, c, &tc, "'}' closing the End Site of joint '%s' (opened at line %lld)",
                          jn, (long long)kw_line);
             }
         } else if (t.len == 1 && t.s[0] == '}') {
             if (!o->has_offset) {
-                                FAILX(err, c, &t, "OFFSET in joint '%s' before its closing '}'", jn);
+                FAILX(err, c, &t, "OFFSET in joint '%s' before its closing '}'", jn);
             }
             depth--;
         } else {
