@@ -76,3 +76,14 @@ def test_graph_without_standing_primitives_still_walks():
     w = g.walk(5, np.random.default_rng(0))
     assert len(w) == 5 and all((a, b) in g.edges for a, b in zip(w[:-1], w[1:]))
     assert graph().stands
+
+
+def test_nearest_feasible_length():
+    g = MotionGraph.from_sequences("walk", [["walk_beginLeftStance", "walk_rightStance",
+                                             "walk_leftStance", "walk_rightStance",
+                                             "walk_endLeftStance"]])
+    assert g.possible_lengths(9) == [3, 5, 7, 9]
+    with pytest.raises(ValueError, match="no walk of exactly 6"):
+        g.walk(6, np.random.default_rng(0))
+    assert len(g.walk(6, np.random.default_rng(0), exact=False)) == 7
+    assert len(g.walk(5, np.random.default_rng(0), exact=False)) == 5

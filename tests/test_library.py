@@ -90,6 +90,9 @@ def test_add_style_round_trip(synthetic, tmp_path):
     for name in before.primitives:
         np.testing.assert_array_equal(again.primitives[name].params, before.primitives[name].params)
     assert not np.array_equal(s.params["walk_leftStance"], before.primitives["walk_leftStance"].params)
+    # only the decoder is stored: samples from the reloaded style equal the trained ones
+    np.testing.assert_array_equal(again.vae("walk_leftStance", "proud").sample(4, seed=9),
+                                  lib.vae("walk_leftStance", "proud").sample(4, seed=9))
     fractions = [f for _, f in msgs]
     assert fractions == sorted(fractions) and fractions[-1] == pytest.approx(1.0)
     # a second style keeps the first

@@ -117,8 +117,20 @@ class MotionGraph:
         return [k for k in range(1, max_steps + 1)
                 if any(ok[k, idx[b]] for b in self.begin_nodes())]
 
-    def walk(self, steps: int, rng: Optional[np.random.Generator] = None) -> List[str]:
-        """A random walk of exactly `steps` primitives from a begin node to an end node."""
+    def nearest_length(self, steps: int) -> int:
+        """The feasible walk length closest to steps (ties: the longer one)."""
+        lengths = self.possible_lengths(max(8, int(steps) + 4))
+        if not lengths:
+            raise ValueError(f"motion graph '{self.action}' admits no walk from standing to standing")
+        return min(lengths, key=lambda n: (abs(n - steps), -n))
+
+    def walk(self, steps: int, rng: Optional[np.random.Generator] = None,
+             exact: bool = True) -> List[str]:
+        """A random walk of exactly `steps` primitives from a begin node to an end node
+        (exact=False: of the feasible length nearest to steps when steps is not feasible,
+        e.g. an even count when the data only showed begin and end steps on one foot)."""
+        if not exact and isinstance(steps, (int, np.integer)) and steps >= 1:
+            steps = self.nearest_length(int(steps))
         if not isinstance(steps, (int, np.integer)) or steps < 1:
             raise ValueError(f"steps must be a positive integer, got {steps!r}")
         if not self.nodes or not self.edges and not (self.begin and self.end):

@@ -7,8 +7,9 @@ Contents (a ``locostyle.store`` file, saved atomically):
 * per primitive (e.g. ``walk_leftStance``): the neutral VAE (``vae/<p>/params``), its
   normalised training clips (``clips/<p>``, (n, 60, 66), kept so styles can be added
   later without the original files) and its real durations (``durations/<p>``, seconds);
-* per style and primitive: the CVAE (``cvae/<style>/<p>/params``) and the style's
-  duration model; the style's example file names and how each primitive's target was
+* per style and primitive: the CVAE's decoder (``cvae/<style>/<p>/decoder``; sampling
+  needs only the decoder, and the paper's VAE is 8.2 M parameters, half of them in the
+  encoder) and the style's duration model; the style's example file names and how each primitive's target was
   obtained (own instances or the whole-example fallback) live in the metadata;
 * the motion graph of every action, the skeleton (canonical joint names, parents and
   T-pose offsets in metres) and the training settings.
@@ -31,7 +32,7 @@ from ._native import ModelError
 from .graph import MotionGraph, short_name
 
 FORMAT = "locostyle-library"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 NEUTRAL = "neutral"
 
 
@@ -228,9 +229,12 @@ class Library:
             prim_meta[name] = {"duration": p.duration.to_dict(),
                                "history": [float(x) for x in p.history[-400:]]}
         style_meta = {}
+        n_dec = vae_decoder_size(self.vae_config)
         for sname, s in self.style_models.items():
             for prim, params in s.params.items():
-                tensors[f"cvae/{sname}/{prim}/params"] = params
+                # sampling needs only the decoder (the parameters' tail); the encoder of a
+                # CVAE is the neutral one's when loaded
+                tensors[f"cvae/{sname}/{prim}/decoder"] = np.asarray(params)[-n_dec:]
             style_meta[sname] = {"examples": list(s.examples), "alpha": float(s.alpha),
                                  "epochs": int(s.epochs), "seconds": float(s.seconds),
                                  "primitives": sorted(s.params),
@@ -274,11 +278,25 @@ class Library:
                     duration=DurationModel.from_dict(pm["duration"]),
                     history=list(pm.get("history", [])))
             styles = {}
+            n_dec = vae_decoder_size(meta["vae"])
+
+            def style_params(sname, prim):
+                dec = need(f"cvae/{sname}/{prim}/decoder")
+                if prim not in prims:
+                    raise ModelError(f"'{path}': style '{sname}' has a model for unknown primitive "
+                                     f"'{prim}'")
+                full = np.array(prims[prim].params, dtype=np.float32, copy=True)
+                if dec.size != n_dec or full.size < n_dec:
+                    raise ModelError(f"'{path}': style '{sname}', primitive '{prim}': decoder of "
+                                     f"{dec.size} parameters, expected {n_dec}")
+                full[-n_dec:] = dec
+                return full
+
             for sname, sm in meta["styles"].items():
                 styles[sname] = StyleModel(
                     name=sname, examples=list(sm["examples"]), alpha=float(sm["alpha"]),
                     epochs=int(sm["epochs"]),
-                    params={p: need(f"cvae/{sname}/{p}/params") for p in sm["primitives"]},
+                    params={p: style_params(sname, p) for p in sm["primitives"]},
                     durations={k: DurationModel.from_dict(v) for k, v in sm["durations"].items()},
                     target_source=dict(sm.get("target_source", {})),
                     seconds=float(sm.get("seconds", 0.0)))
@@ -312,6 +330,15 @@ def _set_params(model, params: np.ndarray, what: str) -> None:
         raise ModelError(f"{what}: the library holds {params.size} parameters, the model "
                          f"expects {target.size} (incompatible sizes)")
     target[...] = np.asarray(params, dtype=np.float32).reshape(target.shape)
+
+
+def vae_decoder_size(vae_config: dict) -> int:
+    """Parameters of a VAE's decoder: latent -> reversed(hidden) -> input_dim, weights and
+    biases; they are the tail of the flat parameter buffer (ls_nn.h layout: encoder
+    layers, mean, log-variance, then decoder layers)."""
+    sizes = [int(vae_config["latent"])] + [int(h) for h in reversed(vae_config["hidden"])] + \
+        [int(vae_config["input_dim"])]
+    return int(sum(a * b + b for a, b in zip(sizes[:-1], sizes[1:])))
 
 
 def make_vae(vae_config: dict, params: Optional[np.ndarray] = None, seed: int = 0):

@@ -3,8 +3,9 @@
 ``generate_motion(library, style, steps, seed, path, action, candidates)``:
 
 1. the primitive sequence: a random walk of ``steps`` primitives from standing (a begin
-   primitive) to standing (an end primitive); along a ``path`` the number of steps
-   follows from the path length and the primitives' typical stride;
+   primitive) to standing (an end primitive) -- or of the nearest feasible length when the
+   graph admits no walk of exactly ``steps`` (``len(result.primitives)`` tells); along a
+   ``path`` the number of steps follows from the path length and the primitives' stride;
 2. every step is sampled from its (C)VAE: z ~ N(0, I) -> VAE decoder -> conv decoder ->
    un-normalise (``sample_clips``), and gets a duration from the style's duration model;
    without a path, all steps of one primitive are drawn in one batched call;
@@ -161,7 +162,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         n_cand = 1 if candidates is None else int(candidates)
     if n_cand < 1:
         raise ValueError(f"candidates must be >= 1, got {n_cand}")
-    walk = graph.walk(int(steps), rng)
+    walk = graph.walk(int(steps), rng, exact=False)
     seeds = rng.integers(0, 2**62, size=len(walk) + 1)
 
     chosen: List[np.ndarray] = []
