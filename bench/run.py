@@ -264,11 +264,41 @@ def table(r: dict) -> str:
     return "\n".join(lines)
 
 
+def markdown(r: dict) -> str:
+    """The comparison as a markdown table (wall clock and CPU time), for bench/RESULTS.md."""
+    rows = [
+        ("CVAE training, batch 32 (samples/s)", "cvae_train_b32_samples_per_s", True, ">= 2.5x"),
+        ("CVAE training, batch 128 (samples/s)", "cvae_train_b128_samples_per_s", True, ""),
+        ("VAE training, batch 32 (samples/s)", "vae_train_b32_samples_per_s", True, ""),
+        ("ConvAE training, batch 64 (clips/s)", "convae_train_b64_clips_per_s", True, ">= 1x"),
+        ("sampling 1,000 clips (s)", "sample_1000_s", False, ">= 1.3x"),
+        ("paper workload, 749 clips x 300 epochs, b32 (s)", "paper_workload_s", False, "< 120 s"),
+        ("sgemm 1024^3 (GFLOP/s)", "sgemm_gflops", True, ""),
+    ]
+    cpu = r.get("cpu_time", {})
+    out = ["| work | ours | peer | ratio | ours (CPU time) | peer (CPU time) | ratio (CPU time) | goal |",
+           "|---|---|---|---|---|---|---|---|"]
+    for label, key, higher, goal in rows:
+        cells = []
+        for src in (r, cpu):
+            o, p = src.get(key), src.get("peer_" + key)
+            ratio = (o / p if higher else p / o) if o and p else None
+            cells += [fmt(o), fmt(p), fmt(ratio, "x")]
+        out.append(f"| {label} | " + " | ".join(cells) + f" | {goal} |")
+    extra = [("CVAE GFLOP/s", "cvae_gflops"), ("ConvAE GFLOP/s", "convae_gflops"),
+             ("CVAE b32 step, its GEMMs alone (samples/s)", "cvae_b32_gemm_only_samples_per_s"),
+             ("ConvAE b64 step, its GEMMs alone (clips/s)", "convae_b64_gemm_only_clips_per_s")]
+    for label, key in extra:
+        out.append(f"| {label} | {fmt(r.get(key))} | | | {fmt(cpu.get(key))} | | | |")
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description="LocoStyle neural core vs the PyTorch peer (1 thread)")
     ap.add_argument("--quick", action="store_true", help="fewer steps (a smoke run, noisier)")
     ap.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     ap.add_argument("--no-peer", action="store_true", help="skip the PyTorch peer")
+    ap.add_argument("--markdown", action="store_true", help="also print a markdown table")
     ap.add_argument("--repeat", type=int, default=None,
                     help="alternate ours and the peer this many times and keep the best of each "
                          "(default 1 with --quick, else 2)")
@@ -297,6 +327,9 @@ def main() -> None:
     print()
     print("By process CPU time (1 thread: close to a quiet machine's wall time):")
     print(table(r["cpu_time"]))
+    if args.markdown:
+        print()
+        print(markdown(r))
     for n in notes:
         print("note:", n)
     print(f"machine: {r['machine']} (1-minute load average at the end), {r['elapsed_s']:.0f} s")
