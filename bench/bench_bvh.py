@@ -26,14 +26,19 @@ from locostyle import bvh  # noqa: E402
 DEFAULT_MOCAP = ROOT.parent / "shared" / "mocap" / "bandai-namco-2"
 
 
-def best_of(repeat: int, fn):
-    """Run fn() `repeat` times; return (best seconds, its result)."""
-    best, result = float("inf"), None
+CPU = {}  # name -> best process CPU seconds (the machine is shared: wall time includes waiting)
+
+
+def best_of(repeat: int, fn, name: str = ""):
+    """Run fn() `repeat` times; return (best wall seconds, its result) and record the
+    best CPU seconds (time.process_time: this one thread's work) under name."""
+    best, best_cpu, result = float("inf"), float("inf"), None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = fn()
-        dt = time.perf_counter() - t0
-        best = min(best, dt)
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
+        best, best_cpu = min(best, dt), min(best_cpu, dc)
+    CPU[name] = best_cpu
     return best, result
 
 
@@ -54,7 +59,7 @@ def main() -> int:
     def parse_all():
         return [bvh.read(f) for f in files]
 
-    t_parse, motions = best_of(args.repeat, parse_all)
+    t_parse, motions = best_of(args.repeat, parse_all, "parse")
     frames = sum(m.n_frames for m in motions)
     joint_frames = sum(m.n_frames * m.n_joints for m in motions)
 
@@ -62,13 +67,13 @@ def main() -> int:
         for m in motions:
             m.positions()
 
-    t_fk, _ = best_of(args.repeat, fk_all)
+    t_fk, _ = best_of(args.repeat, fk_all, "fk")
 
     def fk_end_sites():
         for m in motions:
             m.positions(end_sites=True)
 
-    t_fk_e, _ = best_of(args.repeat, fk_end_sites)
+    t_fk_e, _ = best_of(args.repeat, fk_end_sites, "fk_e")
 
     with tempfile.TemporaryDirectory() as tmp:
         out = [Path(tmp) / f.name for f in files]
@@ -77,7 +82,7 @@ def main() -> int:
             for m, o in zip(motions, out):
                 bvh.write(o, m, precision=6)
 
-        t_write, _ = best_of(args.repeat, write_all)
+        t_write, _ = best_of(args.repeat, write_all, "write")
         written = sum(o.stat().st_size for o in out)
 
     points_e = sum(m.n_frames * (m.n_joints + m.n_end_sites) for m in motions)
@@ -85,14 +90,24 @@ def main() -> int:
           f"{platform.python_version()}")
     print(f"files: {len(files)}, {nbytes / 1e6:.1f} MB, {frames} frames, "
           f"{motions[0].n_joints} joints x {motions[0].n_channels} channels")
-    print(f"parse (bvh.read, 1 thread, best of {args.repeat}): {t_parse:.3f} s = "
-          f"{nbytes / 1e6 / t_parse:.0f} MB/s, {frames / t_parse:,.0f} frames/s")
-    print(f"FK positions(): {t_fk:.3f} s = {joint_frames / t_fk / 1e6:.1f} M joint-frames/s "
-          f"({frames / t_fk:,.0f} frames/s)")
-    print(f"FK positions(end_sites=True): {t_fk_e:.3f} s = "
-          f"{points_e / t_fk_e / 1e6:.1f} M point-frames/s")
-    print(f"write (bvh.write, precision 6, atomic): {t_write:.3f} s = "
-          f"{written / 1e6 / t_write:.0f} MB/s, {frames / t_write:,.0f} frames/s")
+    try:
+        print(f"load average: {os.getloadavg()[0]:.1f} (1 min)")
+    except OSError:
+        pass
+    c = CPU
+    print(f"parse (bvh.read, 1 thread, best of {args.repeat}): wall {t_parse:.3f} s = "
+          f"{nbytes / 1e6 / t_parse:.0f} MB/s, {frames / t_parse:,.0f} frames/s | "
+          f"cpu {c['parse']:.3f} s = {nbytes / 1e6 / c['parse']:.0f} MB/s, "
+          f"{frames / c['parse']:,.0f} frames/s")
+    print(f"FK positions(): wall {t_fk:.3f} s = {joint_frames / t_fk / 1e6:.1f} M joint-frames/s "
+          f"| cpu {c['fk']:.3f} s = {joint_frames / c['fk'] / 1e6:.1f} M joint-frames/s "
+          f"({frames / c['fk']:,.0f} frames/s)")
+    print(f"FK positions(end_sites=True): wall {t_fk_e:.3f} s = "
+          f"{points_e / t_fk_e / 1e6:.1f} M point-frames/s | cpu {c['fk_e']:.3f} s = "
+          f"{points_e / c['fk_e'] / 1e6:.1f} M point-frames/s")
+    print(f"write (bvh.write, precision 6, atomic with fsync): wall {t_write:.3f} s = "
+          f"{written / 1e6 / t_write:.0f} MB/s, {frames / t_write:,.0f} frames/s | "
+          f"cpu {c['write']:.3f} s = {written / 1e6 / c['write']:.0f} MB/s")
     return 0
 
 
