@@ -70,6 +70,7 @@ def main(argv=None) -> int:
     ap.add_argument("--epochs", type=int, default=150)
     ap.add_argument("--style-epochs", type=int, default=20)
     ap.add_argument("--alpha", type=float, default=None)
+    ap.add_argument("--prior-samples", type=int, default=16)
     ap.add_argument("--walks", type=int, default=20)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--threads", type=int, default=1)
@@ -89,6 +90,7 @@ def main(argv=None) -> int:
     print(f"1. neutral walk library from {len(files)} normal walk files")
     st = training.TrainSettings.fast(epochs_ae=args.epochs_ae, epochs_vae=args.epochs,
                                      epochs_style=args.style_epochs, threads=args.threads,
+                                     prior_samples=args.prior_samples,
                                      **({"alpha": args.alpha} if args.alpha is not None else {}))
     if not (args.reuse_library and neutral_lib.exists()):
         t0 = time.perf_counter()
@@ -108,7 +110,7 @@ def main(argv=None) -> int:
         ex = mocap / f"dataset-2_walk_{style}_001.bvh"
         examples[style] = ex
         t0 = time.perf_counter()
-        lib = training.add_style(styled, style, [ex], progress=None)
+        lib = training.add_style(styled, style, [ex], settings=st, progress=None)
         res["style_seconds"][style] = time.perf_counter() - t0
         print(f"2. style {style} from {ex.name}: {res['style_seconds'][style]:.1f} s "
               f"(targets {lib.style_models[style].target_source})", flush=True)

@@ -45,7 +45,10 @@ ProgressFn = Callable[[str, float, str], Optional[bool]]
 class TrainSettings:
     """Every size and schedule of a library. Defaults are the paper's (Du et al. 2019):
     ConvAE 256 filters, kernel 25, windows of 60 frames (30 overlap), dropout 0.25,
-    300 epochs at lr 1e-5; VAE 512-256-128 -> 32, 300 epochs at lr 1e-4; alpha 200."""
+    300 epochs at lr 1e-5; VAE 512-256-128 -> 32, 300 epochs at lr 1e-4; alpha 200.
+    The paper leaves open which z the style loss sees: we use the batch's posterior z plus
+    ``prior_samples`` = 16 draws z ~ N(0, I), which measured closer in style to the
+    example than the posterior alone (bench/RESULTS.md, pipeline)."""
     window: int = 60
     hop: int = 30
     filters: int = 256
@@ -63,7 +66,7 @@ class TrainSettings:
     alpha: float = 200.0
     epochs_style: int = 40
     lr_style: float = 1e-4
-    prior_samples: int = 0
+    prior_samples: int = 16
     min_instances: int = 1
     threads: int = 1
     seed: int = 0
