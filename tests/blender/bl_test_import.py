@@ -50,7 +50,7 @@ def test_written_bvh_with_odd_channel_orders():
     assert abs(arm_l.col[1].z) < 0.7 and arm_l.col[2].z > 0.5
     # one key per frame on animated channels
     action = obj.animation_data.action
-    fc = action.fcurves.find('pose.bones["spine"].rotation_quaternion', index=1)
+    fc = action.fcurves.find('pose.bones["spine"].rotation_euler', index=1)
     assert len(fc.keyframe_points) == 48
     _check_heads(obj, back, 0.01)
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import armature as arm
 from . import keys
-from .mathutil import axis_rotations, matrices_to_quaternions
+from .mathutil import compose_axis_rotations, quaternions_to_euler_xyz
 
 ROTATION_CHANNELS = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 POSITION_CHANNELS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -37,28 +37,30 @@ def read_motion(path: str):
 
 
 def local_transforms(motion) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per frame and joint: local rotation matrices (F, J, 3, 3), local translations
-    (F, J, 3) in file units, and a (J,) mask of the joints with position channels."""
-    values = np.asarray(motion.values, dtype=np.float64)
+    """Per frame and joint: local rotations as quaternions (F, J, 4) (the joint's
+    rotation channels composed in file order), local translations (F, J, 3) in file
+    units, and a (J,) mask of the joints with position channels."""
+    values = np.asarray(motion.values)
     n_frames = values.shape[0]
     n_joints = len(motion.joint_names)
     offsets = np.asarray(motion.offsets, dtype=np.float64)
-    rot = np.tile(np.eye(3), (n_frames, n_joints, 1, 1))
+    rot = np.zeros((n_frames, n_joints, 4))
+    rot[..., 0] = 1.0
     trans = np.broadcast_to(offsets, (n_frames, n_joints, 3)).copy()
     has_pos = np.zeros(n_joints, dtype=bool)
     col = 0
     for j, chans in enumerate(motion.channels):
-        r = None
+        axes, cols = "", []
         for name in chans:
             if name in ROTATION_CHANNELS:
-                m = axis_rotations(ROTATION_CHANNELS[name], values[:, col])
-                r = m if r is None else r @ m
+                axes += ROTATION_CHANNELS[name]
+                cols.append(col)
             elif name in POSITION_CHANNELS:
                 trans[:, j, POSITION_CHANNELS[name]] = values[:, col]
                 has_pos[j] = True
             col += 1
-        if r is not None:
-            rot[:, j] = r
+        if axes:
+            rot[:, j] = compose_axis_rotations(axes, values[:, cols])
     return rot, trans, has_pos
 
 
@@ -90,11 +92,13 @@ def set_scene_timing(scene: bpy.types.Scene, frame_time: float, n_frames: int, f
 
 def import_armature(motion, name: str | None = None, scale: float = 1.0, y_up: bool = True,
                     frame_start: int = 1, collection: bpy.types.Collection | None = None,
-                    set_scene: bool = True) -> bpy.types.Object:
+                    set_scene: bool = True, rotation_mode: str = 'XYZ') -> bpy.types.Object:
     """Build an animated armature from a ``locostyle.bvh.Motion``.
 
     ``scale`` multiplies file units (0.01 for centimetres to metres); ``y_up`` converts
-    the file's Y-up axes to Blender's Z up.  Returns the armature object.
+    the file's Y-up axes to Blender's Z up.  ``rotation_mode`` 'XYZ' keys Euler angles
+    (three curves per bone, like Blender's own importer) or 'QUATERNION' (four).
+    Returns the armature object.
     """
     name = name or Path(getattr(motion, "path", "") or "bvh").stem or "bvh"
     conv = arm.Y_UP_TO_Z_UP if y_up else np.eye(3)
@@ -109,24 +113,35 @@ def import_armature(motion, name: str | None = None, scale: float = 1.0, y_up: b
     rb = arm.rest_matrices(obj)[:, :3, :3]
     rb = rb / np.linalg.norm(rb[:, :, :1], axis=1, keepdims=True)
     rot, trans, has_pos = local_transforms(motion)
-    # basis rotation  Rb^T C R C^T Rb ; basis location  Rb^T C s (t - offset)
+    # basis rotation  L R L^T with L = Rb^T C (as quaternions: qL qR qL*);
+    # basis location  L s (t - offset)
     left = np.swapaxes(rb, 1, 2) @ conv  # (J,3,3)
-    right = conv.T @ rb
-    basis_rot = left[None] @ rot @ right[None]
-    quats = keys.continuous_quaternions(matrices_to_quaternions(basis_rot))
-    loc = np.einsum("jab,fjb->fja", left, (trans - offsets[None]) * scale)
+    # conjugating by qL keeps w and rotates the vector part by L
+    basis = np.empty_like(rot)
+    basis[..., 0] = rot[..., 0]
+    basis[..., 1:] = np.einsum("jab,fjb->fja", left, rot[..., 1:])
+    moving = np.flatnonzero(has_pos)
+    loc = np.einsum("jab,fjb->fja", left[moving], (trans[:, moving] - offsets[moving][None]) * scale)
 
     size = arm.skeleton_size(heads)
     action = keys.new_action(obj, name)
-    curves = []
+    euler = rotation_mode != 'QUATERNION'
+    if euler:
+        angles = quaternions_to_euler_xyz(basis)
+    else:
+        angles = keys.continuous_quaternions(basis)
+    loc_curves, rot_curves = [], []
     for j, pb in enumerate(obj.pose.bones):
+        pb.rotation_mode = 'XYZ' if euler else 'QUATERNION'
         path = pb.path_from_id()
         if has_pos[j]:
-            curves += [(path + ".location", i, pb.name, loc[:, j, i]) for i in range(3)]
-        curves += [(path + ".rotation_quaternion", i, pb.name, quats[:, j, i]) for i in range(4)]
-    # near-constant curves (within 1e-6 of the skeleton size) get a single key
-    keys.write_curves(action, [c for c in curves if ".location" in c[0]], frame_start, 1e-6 * size)
-    keys.write_curves(action, [c for c in curves if ".rotation" in c[0]], frame_start, 1e-7)
+            k = int(np.searchsorted(moving, j))
+            loc_curves += [(path + ".location", i, pb.name, loc[:, k, i]) for i in range(3)]
+        prop = ".rotation_euler" if euler else ".rotation_quaternion"
+        rot_curves += [(path + prop, i, pb.name, angles[:, j, i]) for i in range(angles.shape[-1])]
+    # near-constant curves (within 1e-6 of the skeleton size, 1e-7 rad) get a single key
+    keys.write_curves(action, loc_curves, frame_start, 1e-6 * size)
+    keys.write_curves(action, rot_curves, frame_start, 1e-7)
     obj["locostyle_source"] = str(getattr(motion, "path", "") or "")
     obj["locostyle_scale"] = float(scale)
     if set_scene:

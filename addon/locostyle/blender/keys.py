@@ -1,4 +1,4 @@
-"""Fast keyframe writing: ``keyframe_points.add`` + ``foreach_set`` + ``fcurve.update``.
+"""Fast keyframe writing: ``keyframe_points.add`` + ``foreach_set``.
 
 (``keyframe_insert`` per frame is three orders of magnitude slower; see the field notes.)
 """
@@ -43,9 +43,14 @@ def write_curve(action: bpy.types.Action, data_path: str, index: int, values: np
     co[:, 1] = values
     points = fcurve.keyframe_points
     points.add(n)
-    points.foreach_set("co", co.ravel())
+    flat = co.ravel()
+    points.foreach_set("co", flat)
     points.foreach_set("interpolation", np.full(n, LINEAR, dtype=np.int8))
-    fcurve.update()
+    # Linear keys in increasing frame order need neither the sort nor the automatic
+    # handles of fcurve.update(); handles on the key itself keep the curve well formed
+    # (Blender recomputes them whenever a key is edited).
+    points.foreach_set("handle_left", flat)
+    points.foreach_set("handle_right", flat)
     return fcurve
 
 

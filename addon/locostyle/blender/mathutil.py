@@ -79,3 +79,75 @@ def invert_rigid(m: np.ndarray) -> np.ndarray:
     out[..., :3, 3] = -np.einsum("...ij,...j->...i", rt, m[..., :3, 3])
     out[..., 3, 3] = 1.0
     return out
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (..., 4) quaternions (w, x, y, z), broadcasting."""
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
+
+
+def compose_axis_rotations(axes: str, degrees: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions of R = R_axes[0] R_axes[1] ... for ``degrees`` (N, len(axes))."""
+    half = np.radians(np.asarray(degrees, dtype=np.float64)) * 0.5
+    c, s = np.cos(half), np.sin(half)
+    w = c[:, 0].copy()
+    v = np.zeros((len(half), 3))
+    v[:, "XYZ".index(axes[0])] = s[:, 0]
+    for k in range(1, len(axes)):
+        # (w, v) * (c, s e_i) = (w c - s v_i, w s e_i + c v + s v x e_i)
+        i = "XYZ".index(axes[k])
+        j, l = (i + 1) % 3, (i + 2) % 3
+        ck, sk = c[:, k], s[:, k]
+        vi, vj, vl = v[:, i].copy(), v[:, j].copy(), v[:, l].copy()
+        nw = w * ck - sk * vi
+        v[:, i] = w * sk + ck * vi
+        v[:, j] = ck * vj + sk * vl   # (v x e_i)_j = v_l
+        v[:, l] = ck * vl - sk * vj   # (v x e_i)_l = -v_j
+        w = nw
+    return np.concatenate([w[:, None], v], axis=1)
+
+
+def axis_quaternions(axis: str, degrees: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions of rotations about 'X', 'Y' or 'Z' by ``degrees``."""
+    return compose_axis_rotations(axis, np.asarray(degrees)[:, None])
+
+
+def quaternions_to_euler_xyz(q: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions to Blender 'XYZ' Euler angles (radians, R = Rz Ry Rx),
+    unwrapped along axis 0 so consecutive frames stay close."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    m20 = 2 * (x * z - w * y)
+    m21 = 2 * (y * z + w * x)
+    m22 = 1 - 2 * (x * x + y * y)
+    m10 = 2 * (x * y + w * z)
+    m00 = 1 - 2 * (y * y + z * z)
+    sy = np.clip(-m20, -1.0, 1.0)
+    eul = np.empty(q.shape[:-1] + (3,))
+    eul[..., 1] = np.arcsin(sy)
+    eul[..., 0] = np.arctan2(m21, m22)
+    eul[..., 2] = np.arctan2(m10, m00)
+    lock = np.abs(sy) >= 1.0 - 1e-9
+    if lock.any():
+        m01 = 2 * (x * y - w * z)
+        m11 = 1 - 2 * (x * x + z * z)
+        eul[..., 0] = np.where(lock, 0.0, eul[..., 0])
+        eul[..., 2] = np.where(lock, np.arctan2(-m01, m11), eul[..., 2])
+    if eul.ndim >= 2 and len(eul) > 1:
+        unwrap_in_place(eul[..., 0])
+        unwrap_in_place(eul[..., 2])
+    return eul
+
+
+def unwrap_in_place(angles: np.ndarray) -> None:
+    """Remove 2*pi jumps between consecutive rows (axis 0) of ``angles``."""
+    jumps = np.diff(angles, axis=0)
+    turns = np.round(jumps * (0.5 / np.pi))
+    if turns.any():
+        angles[1:] -= np.cumsum(turns, axis=0) * (2.0 * np.pi)

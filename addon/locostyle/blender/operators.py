@@ -86,6 +86,9 @@ class LOCOSTYLE_OT_import_bvh(bpy.types.Operator, ImportHelper):
                             default='ARMATURE')
     units: EnumProperty(name="Units", items=UNIT_ITEMS, default='AUTO')
     y_up: BoolProperty(name="Y up to Z up", default=True)
+    rotation_mode: EnumProperty(name="Rotation", items=[('XYZ', "Euler XYZ", "Three curves per bone"),
+                                                        ('QUATERNION', "Quaternion", "Four curves per bone")],
+                                default='XYZ')
     whole_folder: BoolProperty(name="Whole folder", default=False, description="Import every .bvh of the folder")
     spacing: FloatProperty(name="Spacing", default=0.0, min=0.0, description="Spread folder imports along X")
     frame_start: IntProperty(name="Start frame", default=1)
@@ -117,9 +120,12 @@ class LOCOSTYLE_OT_import_bvh(bpy.types.Operator, ImportHelper):
             except BVHError as exc:
                 self.report({'ERROR'}, str(exc))
                 return {'CANCELLED'}
-            builder = importer.import_empties if self.import_as == 'EMPTIES' else importer.import_armature
-            obj = builder(motion, name=Path(path).stem, scale=unit_scale(motion, self.units), y_up=self.y_up,
-                          frame_start=self.frame_start, collection=coll, set_scene=False)
+            options = dict(name=Path(path).stem, scale=unit_scale(motion, self.units), y_up=self.y_up,
+                           frame_start=self.frame_start, collection=coll, set_scene=False)
+            if self.import_as == 'EMPTIES':
+                obj = importer.import_empties(motion, **options)
+            else:
+                obj = importer.import_armature(motion, rotation_mode=self.rotation_mode, **options)
             obj.location.x += k * self.spacing
             imported.append(obj)
             longest, frame_time = max(longest, motion.n_frames), frame_time or motion.frame_time
