@@ -38,10 +38,7 @@ double ls_bvh_slow_number(const char *s, size_t n)
     char buf[512];
     const char *dp = localeconv()->decimal_point;
     char point = dp && dp[0] ? dp[0] : '.';
-    if (n >= sizeof buf) {
-        /* Absurdly long digit strings: beyond 500 characters the tail cannot
-         * change a float; keep the exponent by parsing digits and exponent
-         * separately would be overkill, so fall back to a heap copy. */
+    if (n >= sizeof buf) { /* absurdly long digit strings: a heap copy */
         char *big = malloc(n + 1);
         if (!big) return 0.0;
         memcpy(big, s, n);
