@@ -260,9 +260,9 @@ def test_over_a_million_frames(tmp_path):
     np.testing.assert_allclose(p[-1, 1], [vals[-1, 0], vals[-1, 1] + 1, 0], atol=1e-5)
 
 
-def test_parsing_releases_the_gil(tmp_path):
-    """Two threads read at once and both get correct results (the GIL is released
-    around the C work; no shared state in the reader)."""
+def test_concurrent_reads_agree(tmp_path):
+    """Two threads read at once and both get the same, correct results (the GIL is
+    released around the C work, and the reader keeps no shared state)."""
     path = tmp_path / "a.bvh"
     path.write_text(SMALL)
     results, errors = [], []
@@ -281,6 +281,31 @@ def test_parsing_releases_the_gil(tmp_path):
         t.join()
     assert not errors
     assert len(results) == 400 and all(r == results[0] for r in results)
+
+
+def test_zero_frames_and_zero_channels(tmp_path):
+    p = tmp_path / "static.bvh"
+    p.write_text("HIERARCHY\nROOT A\n{\n OFFSET 1 2 3\n JOINT B\n {\n  OFFSET 0 1 0\n }\n}\n"
+                 "MOTION\nFrames: 0\nFrame Time: 0.1\n")
+    m = bvh.read(p)
+    assert m.values.shape == (0, 0) and m.channels == [(), ()]
+    assert m.positions().shape == (0, 2, 3)
+    m2 = bvh.Motion.from_arrays(m.joint_names, m.parents, m.offsets, m.channels, 0.1,
+                                np.zeros((4, 0), np.float32))
+    bvh.write(p, m2)
+    r = bvh.read(p)
+    assert r.n_frames == 4 and r.values.shape == (4, 0)
+    np.testing.assert_allclose(r.positions()[3], [[1, 2, 3], [1, 3, 3]])
+
+
+def test_limits_raise_bvh_error(tmp_path):
+    p = tmp_path / "fan.bvh"
+    joints = "".join(f"JOINT j{j}\n{{\nOFFSET 0 0 0\n}}\n" for j in range(10000))
+    p.write_text("HIERARCHY\nROOT R\n{\nOFFSET 0 0 0\n" + joints + "}\nMOTION\nFrames: 0\n"
+                 "Frame Time: 1\n")
+    with pytest.raises(locostyle.BVHError, match=r"fan\.bvh:40001: found joint number 10001, "
+                                                 r"expected at most 10000 joints"):
+        bvh.read(p)
 
 
 # ---- the real capture in ../shared/mocap --------------------------------------
