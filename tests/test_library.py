@@ -163,3 +163,29 @@ def test_tiny_library_from_real_files(mocap_dir, tmp_path):
     assert {"walk_leftStance", "walk_rightStance"} <= set(again.primitives)
     assert again.info()["primitives"]["walk_leftStance"]["instances"] >= 10
     assert lib.frame_time == pytest.approx(1 / 30, abs=1e-4)
+
+
+def test_mirror_features_is_an_involution_and_swaps_sides():
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((5, 66)).astype(np.float32)
+    m = training.mirror_features(x)
+    np.testing.assert_array_equal(training.mirror_features(m), x)
+    pos, mpos = x[:, :63].reshape(5, 21, 3), m[:, :63].reshape(5, 21, 3)
+    np.testing.assert_array_equal(mpos[:, 15, 0], -pos[:, 19, 0])   # Foot_L <- mirrored Foot_R
+    np.testing.assert_array_equal(mpos[:, 0, 1], pos[:, 0, 1])       # hips height kept
+    np.testing.assert_array_equal(m[:, 64], x[:, 64])                # forward speed kept
+    np.testing.assert_array_equal(m[:, [63, 65]], -x[:, [63, 65]])
+    assert training.mirror_name("walk_beginLeftStance") == "walk_beginRightStance"
+    assert training.mirror_name("walk_rightStance") == "walk_leftStance"
+
+
+def test_mirror_features_equal_features_of_the_mirrored_motion(synthetic):
+    from locostyle import dataset, features
+    _, files, _ = synthetic
+    pos, ft = dataset.load_canonical(files[0])
+    m = pos.copy()
+    for a, b in training._MIRROR_PAIRS:
+        m[:, a], m[:, b] = pos[:, b], pos[:, a]
+    m[..., 0] *= -1
+    np.testing.assert_allclose(training.mirror_features(features.positions_to_features(pos, ft)),
+                               features.positions_to_features(m, ft), atol=1e-5)

@@ -68,6 +68,7 @@ class TrainSettings:
     lr_style: float = 1e-4
     prior_samples: int = 16
     min_instances: int = 1
+    mirror_below: int = 20
     threads: int = 1
     seed: int = 0
 
@@ -250,6 +251,36 @@ def primitive_clips(m: LoadedMotion, window: int) -> List[Tuple[str, np.ndarray,
     return out
 
 
+_MIRROR_PAIRS = [(sk.JOINT_INDEX[f"{n}_L"], sk.JOINT_INDEX[f"{n}_R"])
+                 for n in ("Shoulder", "UpperArm", "LowerArm", "Hand", "UpperLeg", "LowerLeg",
+                           "Foot", "Toes")]
+
+
+def mirror_features(x: np.ndarray) -> np.ndarray:
+    """The left/right mirror image of (..., 66) frames: left and right joints swapped, local
+    x (sideways) negated, sideways and turning velocities negated."""
+    y = np.array(x, dtype=np.float32, copy=True)
+    pos = y[..., :63].reshape(y.shape[:-1] + (21, 3))
+    src = pos.copy()
+    for a, b in _MIRROR_PAIRS:
+        pos[..., a, :], pos[..., b, :] = src[..., b, :], src[..., a, :]
+    pos[..., 0] *= -1.0
+    y[..., :63] = pos.reshape(y.shape[:-1] + (63,))
+    y[..., features.VELOCITY_X] *= -1.0
+    y[..., features.TURN_VELOCITY] *= -1.0
+    return y
+
+
+def mirror_name(name: str) -> str:
+    """'walk_beginLeftStance' <-> 'walk_beginRightStance', 'walk_leftStance' <-> ..."""
+    for a, b in (("Left", "Right"), ("left", "right")):
+        if a in name:
+            return name.replace(a, b)
+        if b in name:
+            return name.replace(b, a)
+    return name
+
+
 def encode_clips(convae, clips_norm: np.ndarray, threads: int = 1) -> np.ndarray:
     """(n, window, 66) normalised clips -> (n, window/2 * filters) VAE inputs."""
     y = np.asarray(convae.encode(np.ascontiguousarray(clips_norm, dtype=np.float32)))
@@ -335,6 +366,18 @@ def train_library(files: Sequence, out_path, action: str = "walk",
             clips.setdefault(name, []).append(clip)
             durations.setdefault(name, []).append(dur)
         prog.report("segment", (i + 1) / len(motions), os.path.basename(m.path))
+    # rare primitives (begin/end steps: most captures are cut mid-walk) also learn from the
+    # mirror images of their opposite-foot counterparts; the graph counts mirrored sequences
+    mirrored = {}
+    if st.mirror_below > 0:
+        for name in list(clips):
+            twin = mirror_name(name)
+            if twin != name and len(clips.get(twin, [])) < st.mirror_below:
+                mirrored[twin] = ([mirror_features(c) for c in clips[name]], list(durations[name]))
+        for twin, (cs, ds) in mirrored.items():
+            clips.setdefault(twin, []).extend(cs)
+            durations.setdefault(twin, []).extend(ds)
+        sequences = sequences + [[mirror_name(n) for n in seq] for seq in sequences]
     usable = sorted(n for n, c in clips.items() if len(c) >= st.min_instances)
     if not usable:
         raise ValueError(f"segmentation found no primitive of action '{action}' with at least "
