@@ -433,16 +433,18 @@ int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *
             int r0 = s * B, bsz = n - r0 < B ? n - r0 : B;
             ls_gather_rows(w.xb, x, w.order + r0, bsz, TC);
             double loss = train_step(m, &w, bsz, &r);
-            if (!isfinite(loss)) {
+            /* a finite loss can still have an infinite float gradient (huge
+             * inputs): check it before the update touches the weights */
+            double gsq = ls_sumsq(m->grads, m->n_params);
+            if (!isfinite(loss) || !isfinite(gsq)) {
                 rc = ls_error_set(err, LS_ERR_NUMERIC,
-                                  "ls_convae_train: epoch %d step %d: reconstruction loss is not "
+                                  "ls_convae_train: epoch %d step %d: reconstruction %s is not "
                                   "finite; the weights of the last good step are kept",
-                                  e, s);
+                                  e, s, isfinite(loss) ? "gradient" : "loss");
                 break;
             }
             t++;
-            float gs = ls_clip_scale(tc->grad_clip > 0 ? ls_sumsq(m->grads, m->n_params) : 0.0,
-                                     tc->grad_clip);
+            float gs = ls_clip_scale(tc->grad_clip > 0 ? gsq : 0.0, tc->grad_clip);
             ls_adam_step sw = ls_adam_coeffs(&opt, t, gs, tc->weight_decay_l1);
             ls_adam_step sb = ls_adam_coeffs(&opt, t, gs, 0.0f);
             ls_adam_update(m->params + m->we, m->grads + m->we, m->adam_m + m->we,
