@@ -416,6 +416,49 @@ static void test_hardening_two_threads_bitwise_equal(void)
     }
 }
 
+
+/* ---- numerical safety ----------------------------------------------------- */
+
+/* Finite but huge inputs (1e20) give a finite loss in double precision and an
+ * infinite float gradient: training must stop with LS_ERR_NUMERIC before the
+ * update, keeping the weights finite (regression: the ConvAE updated with the
+ * infinite gradient and kept NaN weights; with grad_clip the scale inf * 0
+ * gave NaN as well). */
+static void test_hardening_convae_infinite_gradient_keeps_weights(void)
+{
+    for (int clip = 0; clip < 2; clip++) {
+        train_job j;
+        job_init(&j, 3);
+        if (!j.ae) {
+            CHECK(j.ae != NULL);
+            job_free(&j);
+            continue;
+        }
+        for (int i = 0; i < TH_NW * TH_W * TH_C; i++) j.xw[i] *= 1e20f;
+        size_t np = ls_convae_num_params(j.ae);
+        float *before = malloc(np * sizeof(float));
+        memcpy(before, ls_convae_params(j.ae), np * sizeof(float));
+        ls_train_config tc;
+        ls_train_config_default(&tc);
+        tc.epochs = 2;
+        tc.batch_size = 8;
+        tc.grad_clip = clip ? 1.0f : 0.0f;
+        ls_error err;
+        ls_error_clear(&err);
+        int rc = ls_convae_train(j.ae, j.xw, TH_NW, &tc, NULL, NULL, NULL, &err);
+        CHECK(rc == LS_ERR_NUMERIC);
+        CHECK(strstr(err.message, "not finite") != NULL);
+        const float *p = ls_convae_params(j.ae);
+        long bad = 0;
+        for (size_t i = 0; i < np; i++) bad += !(p[i] - p[i] == 0.0f);
+        CHECK(bad == 0);
+        /* the first step already has an infinite gradient: nothing was updated */
+        CHECK(memcmp(before, p, np * sizeof(float)) == 0);
+        free(before);
+        job_free(&j);
+    }
+}
+
 void tests_hardening(void)
 {
     LS_TEST(test_hardening_fuzz_regressions);
@@ -424,4 +467,5 @@ void tests_hardening(void)
     LS_TEST(test_hardening_store_terabyte_tensor);
     LS_TEST(test_hardening_bvh_every_prefix_and_flip);
     LS_TEST(test_hardening_two_threads_bitwise_equal);
+    LS_TEST(test_hardening_convae_infinite_gradient_keeps_weights);
 }
