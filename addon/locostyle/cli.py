@@ -102,9 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="autoencoder epochs (default: from the preset)")
     t.add_argument("--epochs", type=_positive_int, metavar="N",
                    help="VAE epochs per primitive (default: from the preset)")
-    t.add_argument("--preset", choices=["paper", "fast", "tiny"], default="paper",
+    t.add_argument("--preset", choices=["paper", "fast", "small", "tiny"], default="paper",
                    help="sizes and schedule: paper (Du et al. 2019), fast (paper sizes, "
-                        "a shorter schedule), tiny (seconds; for tests)")
+                        "a shorter schedule), small (smaller networks, a minute or two; "
+                        "the demo), tiny (seconds; for tests)")
     t.add_argument("--threads", type=_positive_int, default=1, help="BLAS threads (default 1)")
     t.add_argument("--seed", type=_int, default=0, help="random seed (default 0)")
     t.add_argument("--out", required=True, metavar="LIB", help="library file to write")
@@ -172,6 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_train(args) -> int:
     from . import training
     preset = {"paper": training.TrainSettings, "fast": training.TrainSettings.fast,
+              "small": training.TrainSettings.small,
               "tiny": training.TrainSettings.tiny}[args.preset]
     st = preset() if args.preset == "paper" else preset()
     changes = {"threads": args.threads, "seed": args.seed}

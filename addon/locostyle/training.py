@@ -88,6 +88,15 @@ class TrainSettings:
                    lr_vae=5e-4, epochs_style=25, lr_style=2e-4)
         return replace(base, **overrides)
 
+    @classmethod
+    def small(cls, **overrides) -> "TrainSettings":
+        """Smaller networks (64 filters, VAE 256-128 -> 16) that train a library on the
+        bundled samples in a minute or two (the demo, demo.sh); libraries of ~70 MB."""
+        base = cls(filters=64, kernel=25, hidden=(256, 128), latent=16, epochs_ae=120,
+                   batch_ae=32, lr_ae=1e-3, epochs_vae=200, lr_vae=5e-4, epochs_style=40,
+                   lr_style=3e-4)
+        return replace(base, **overrides)
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["hidden"] = list(self.hidden)
