@@ -110,3 +110,23 @@ def test_clear_errors_and_exit_codes(workdir, tmp_path):
     assert r.returncode == 1 and "broken.bvh" in r.stderr
     r = run("frobnicate", check=False)
     assert r.returncode == 2
+
+
+def test_ctrl_c_cancels_and_keeps_the_library(workdir):
+    import signal
+    import time
+    d, lib = workdir
+    before = lib.read_bytes()
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "addon"))
+    p = subprocess.Popen([PYTHON, "-m", "locostyle", "train", "--data", d / "data", "--preset",
+                          "tiny", "--epochs-ae", "1000000", "--out", lib], env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    first = p.stderr.readline()          # training has started: a progress line
+    assert "load" in first or "autoencoder" in first, first
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "cancelled" in err and "left as it was" in err
+    assert lib.read_bytes() == before
