@@ -434,7 +434,10 @@ def train_library(files: Sequence, out_path, action: str = "walk",
     lib.timings["segmentation_failures"] = failed[:20]
     lib.timings["total"] = round(time.perf_counter() - t_start, 3)
     lib.save(out_path)
-    prog.end("save")
+    try:
+        prog.end("save")
+    except Cancelled:
+        pass  # the file is already written: a cancel now comes too late and is ignored
     return lib
 
 
@@ -464,10 +467,15 @@ class _SubProgress:
         self.parent.check(stage)
 
 
-def style_targets(lib: Library, motions: List[LoadedMotion], action: str
+def style_targets(lib: Library, motions: List[LoadedMotion], action: str,
+                  target_mode: str = "primitive"
                   ) -> Tuple[Dict[str, np.ndarray], Dict[str, str], Dict[str, List[float]]]:
     """Per primitive of the library: the style example's Gram target, where it came from,
-    and the example's durations of that primitive."""
+    and the example's durations of that primitive. target_mode "primitive" (default): the
+    Gram of the same primitive's instances in the example, all its windows where the
+    primitive does not occur; "whole": all windows of the example for every primitive."""
+    if target_mode not in ("primitive", "whole"):
+        raise ValueError(f"target_mode must be 'primitive' or 'whole', got {target_mode!r}")
     from . import nn
     convae = lib.convae()
     window = lib.convae_config["window"]
@@ -493,7 +501,7 @@ def style_targets(lib: Library, motions: List[LoadedMotion], action: str
     whole = gram_of(np.concatenate(wins))
     targets, sources = {}, {}
     for name in lib.primitive_names(action):
-        if name in by_prim:
+        if name in by_prim and target_mode == "primitive":
             targets[name] = gram_of(np.stack(by_prim[name]))
             sources[name] = f"instances ({len(by_prim[name])})"
         else:
@@ -525,9 +533,11 @@ def style_durations(lib: Library, action: str, durs: Dict[str, List[float]]) -> 
 
 def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[float] = None,
               epochs: Optional[int] = None, settings: Optional[TrainSettings] = None,
-              progress: Optional[ProgressFn] = None, action: Optional[str] = None) -> Library:
+              progress: Optional[ProgressFn] = None, action: Optional[str] = None,
+              target_mode: str = "primitive") -> Library:
     """Add (or replace) style `name` learned from example BVH files; rewrites the library
-    file atomically without retraining the rest. Returns the updated Library."""
+    file atomically without retraining the rest. Returns the updated Library.
+    target_mode: see style_targets ("primitive" or "whole")."""
     if not name or not str(name).strip() or name == NEUTRAL or "/" in name:
         raise ValueError(f"style name {name!r} is not allowed (non-empty, no '/', not 'neutral')")
     if not example_files:
@@ -549,7 +559,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     motions = [load_motion(f, lib.frame_time) for f in example_files]
     prog.end("load")
     prog.begin("targets")
-    targets, sources, durs = style_targets(lib, motions, action)
+    targets, sources, durs = style_targets(lib, motions, action, target_mode)
     prog.end("targets")
 
     prog.begin("cvae")
@@ -581,5 +591,8 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
                              durations=style_durations(lib, action, durs), target_source=sources,
                              seconds=time.perf_counter() - t_start))
     lib.save(library_path)
-    prog.end("save")
+    try:
+        prog.end("save")
+    except Cancelled:
+        pass  # the file is already written: a cancel now comes too late and is ignored
     return lib
