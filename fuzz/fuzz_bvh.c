@@ -28,6 +28,9 @@
         }                                                                     \
     } while (0)
 
+#define FK_FRAMES 4096
+#define WRITE_FRAMES 100000
+
 static char out_path[256];
 
 int LLVMFuzzerInitialize(int *argc, char ***argv)
@@ -82,17 +85,25 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     free(v2);
     ls_bvh_close(f);
 
-    /* forward kinematics, with and without End Sites */
+    /* forward kinematics, with and without End Sites.  A file without
+     * channels may declare up to LS_BVH_MAX_FRAMES empty frames; FK runs on a
+     * prefix of at most FK_FRAMES of them (values of a prefix are a prefix). */
+    int64_t fk_frames = m.n_frames < FK_FRAMES ? m.n_frames : FK_FRAMES;
     for (int with_end = 0; with_end < 2; with_end++) {
         int32_t P = ls_bvh_fk_points(s, with_end);
-        size_t n = (size_t)(m.n_frames ? m.n_frames : 1) * (size_t)P * 3;
+        size_t n = (size_t)(fk_frames ? fk_frames : 1) * (size_t)P * 3;
         float *pos = malloc(n * sizeof *pos);
         REQUIRE(pos != NULL);
-        REQUIRE(ls_bvh_fk(s, m.values, m.n_frames, with_end, pos, &err) == LS_OK);
+        REQUIRE(ls_bvh_fk(s, m.values, fk_frames, with_end, pos, &err) == LS_OK);
         free(pos);
     }
 
     /* writer: refuse with a status, or round-trip the structure */
+    /* (only for files of a reasonable size: empty frames cost a line each) */
+    if (m.n_frames > WRITE_FRAMES) {
+        ls_bvh_motion_free(&m);
+        return 0;
+    }
     rc = ls_bvh_write(out_path, s, m.frame_time, m.n_frames, m.values, 6, &err);
     if (rc == LS_OK) {
         ls_bvh_motion back;
