@@ -57,6 +57,11 @@ def test_vae_shapes_config_and_params_view():
     assert v.sample(7, seed=1).shape == (7, 12)
     assert v.reconstruct(x).shape == (5, 12)
     assert v.sample(0).shape == (0, 12)
+    mu_out, lv_out = np.empty((5, 3), np.float32), np.empty((5, 3), np.float32)
+    got = v.encode(x, out=(mu_out, lv_out))
+    assert got[0] is mu_out and got[1] is lv_out
+    np.testing.assert_array_equal(mu_out, mu)
+    np.testing.assert_array_equal(lv_out, logvar)
     out = np.zeros((4, 12), np.float32)
     assert v.sample(4, seed=3, out=out) is out and np.any(out != 0)
     # writing through the view changes the model: zero every parameter -> outputs are zero

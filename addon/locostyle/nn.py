@@ -298,15 +298,19 @@ class VAE:
                 float(beta2), float(eps), float(grad_clip), int(seed) & (2**64 - 1), threads)
         return _train_call(self._h.vae_train, history, args, progress)
 
-    def encode(self, x, threads: int = 1) -> Tuple[np.ndarray, np.ndarray]:
-        """Posterior ``(mu, logvar)``, each ``(n, latent)``, of ``x (n, input_dim)``."""
+    def encode(self, x, out: Optional[Tuple[np.ndarray, np.ndarray]] = None,
+               threads: int = 1) -> Tuple[np.ndarray, np.ndarray]:
+        """Posterior ``(mu, logvar)``, each ``(n, latent)``, of ``x (n, input_dim)``
+        (written into ``out = (mu, logvar)`` when given)."""
         d, lat = self.input_dim, self.latent
         arr = np.asarray(x)
         if arr.ndim == 3 and arr.shape[1] * arr.shape[2] == d:
             arr = arr.reshape(arr.shape[0], d)
         xa = _floats("x", arr, (1, 2), (d,))
-        mu = np.empty((xa.shape[0], lat), np.float32)
-        logvar = np.empty((xa.shape[0], lat), np.float32)
+        if out is not None and (not isinstance(out, (tuple, list)) or len(out) != 2):
+            raise ValueError("out must be a pair of arrays (mu, logvar)")
+        mu = _out("out[0]", out[0] if out is not None else None, (xa.shape[0], lat))
+        logvar = _out("out[1]", out[1] if out is not None else None, (xa.shape[0], lat))
         self._h.vae_encode(xa, xa.shape[0], mu, logvar, _check_int("threads", threads))
         return mu, logvar
 
