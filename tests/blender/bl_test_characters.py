@@ -66,7 +66,7 @@ def test_tiny_library_three_characters_baked():
         assert action is not None
         rot = action.fcurves.find('pose.bones["LowerLeg_L"].rotation_quaternion', index=0)
         sampled = synthesis.generate_motion(lib, style="proud", steps=6, seed=5 + i).positions
-        assert len(rot.keyframe_points) in (1, scene.frame_end - scene.frame_start + 1)
+        assert len(rot.keyframe_points) in (1, len(sampled))
         character = rig.Character(root.name, obj.name, [])
         err = blutil.joint_errors(obj, blutil.expected_world(character, sampled), scene.frame_start, NAMES)
         assert err.max() < 0.005, f"character {i}: joints off by {err.max():.4f} m"

@@ -35,9 +35,13 @@ def enable_addon():
 
 def temp_dir() -> Path:
     """A fresh temporary folder for files a test writes."""
+    import atexit
+    import shutil
     import tempfile
 
-    return Path(tempfile.mkdtemp(prefix="locostyle_bltest_"))
+    folder = Path(tempfile.mkdtemp(prefix="locostyle_bltest_"))
+    atexit.register(shutil.rmtree, folder, True)
+    return folder
 
 
 def bone_heads_world(obj, names=None):

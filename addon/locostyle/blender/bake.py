@@ -103,3 +103,96 @@ def bake_armatures(objects: Sequence[bpy.types.Object], frame_start: int | None 
                         con.mute = True
         actions.append(action)
     return actions
+
+
+# ---------------------------------------------------------------- solved bake (no frame stepping)
+
+def empties_positions(root: bpy.types.Object, labels: Sequence[str]) -> tuple[np.ndarray, int]:
+    """(F, N, 3) positions keyed on the joint empties ``{root}_{label}`` (the root's
+    space, Blender axes) read straight from their F-Curves, and the first frame."""
+    by_label = {}
+    for child in root.children:
+        if child.get("locostyle_target") == root.name:
+            by_label[child.name[len(root.name) + 1:]] = child
+    columns, start = [], None
+    for label in labels:
+        empty = by_label[label]
+        curves = empty.animation_data.action.fcurves
+        axes = []
+        for i in range(3):
+            fc = curves.find("location", index=i)
+            co = np.empty(len(fc.keyframe_points) * 2, dtype=np.float32)
+            fc.keyframe_points.foreach_get("co", co)
+            co = co.reshape(-1, 2)
+            start = int(round(co[0, 0])) if start is None else start
+            axes.append(co[:, 1])
+        columns.append(np.stack(axes, axis=1))
+    n = max(len(c) for c in columns)
+    columns = [c if len(c) == n else np.concatenate([c, np.repeat(c[-1:], n - len(c), axis=0)]) for c in columns]
+    return np.stack(columns, axis=1), start
+
+
+def solved_basis(obj: bpy.types.Object, positions_y_up: np.ndarray, offsets: np.ndarray,
+                 parents: Sequence[int]) -> np.ndarray:
+    """Bone bases (F, B, 4, 4) that put every joint exactly on ``positions_y_up``
+    (F, 21, 3, the armature's space in core axes), with rotations fitted in C
+    (``locostyle.pose.fit_rotations``) for an armature whose rest pose is the skeleton
+    ``offsets`` (a T-pose, identity joint rotations)."""
+    from .. import pose
+    from .mathutil import compose_axis_rotations, quat_multiply, quaternions_to_matrices
+
+    pos = np.asarray(positions_y_up, dtype=np.float64)
+    n_frames, n_joints = pos.shape[:2]
+    values = pose.fit_rotations(pos.astype(np.float32), np.asarray(offsets, dtype=np.float32), parents,
+                                order="ZXY")
+    angles = values[:, 3:].reshape(n_frames, n_joints, 3).astype(np.float64)
+    local = np.stack([compose_axis_rotations("ZXY", angles[:, j]) for j in range(n_joints)], axis=1)
+    world = np.empty_like(local)
+    trans = np.empty((n_frames, n_joints, 3))
+    rest = arm.rest_heads(list(parents), np.asarray(offsets, dtype=np.float64))
+    # the armature's rest heads (its floor may sit lower than the offsets say)
+    heads_rest = arm.to_y_up(arm.rest_matrices(obj)[:, :3, 3])
+    for j, p in enumerate(parents):
+        if p < 0:
+            world[:, j] = local[:, j]
+            trans[:, j] = pos[:, j] - heads_rest[j]
+            continue
+        world[:, j] = quat_multiply(world[:, p], local[:, j])
+        # local translation that reaches the sample: R_parent^T (p_j - p_parent)
+        delta = pos[:, j] - pos[:, p]
+        rp = quaternions_to_matrices(world[:, p])
+        trans[:, j] = np.einsum("fba,fb->fa", rp, delta) - (rest[j] - rest[p])
+    rb = arm.rest_matrices(obj)[:, :3, :3]
+    rb = rb / np.linalg.norm(rb[:, :, :1], axis=1, keepdims=True)
+    left = np.swapaxes(rb, 1, 2) @ arm.Y_UP_TO_Z_UP  # L = Rb^T C
+    basis_q = np.empty_like(local)
+    basis_q[..., 0] = local[..., 0]
+    basis_q[..., 1:] = np.einsum("jab,fjb->fja", left, local[..., 1:])
+    out = np.zeros((n_frames, n_joints, 4, 4))
+    out[..., :3, :3] = quaternions_to_matrices(basis_q)
+    out[..., :3, 3] = np.einsum("jab,fjb->fja", left, trans)
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def bake_solved(obj: bpy.types.Object, root: bpy.types.Object, joint_names: Sequence[str],
+                offsets: np.ndarray, parents: Sequence[int], remove_constraints: bool = False) -> bpy.types.Action:
+    """Bake one LocoStyle character without stepping frames: read its joint empties'
+    keys, fit rotations in C, add the translations that make every joint exact, and
+    write the action.  The armature must be in the skeleton's T-pose rest (crowds)."""
+    positions, start = empties_positions(root, joint_names)
+    # empties live in the root's space; the armature is parented to the root at identity
+    local = np.linalg.inv(np.array(obj.matrix_parent_inverse) @ np.array(obj.matrix_basis))
+    positions = positions @ local[:3, :3].T + local[:3, 3]
+    basis = solved_basis(obj, arm.to_y_up(positions), offsets, parents)
+    action = write_basis_action(obj, basis, start)
+    if obj.animation_data is None:
+        obj.animation_data_create()
+    obj.animation_data.action = action
+    for pb in obj.pose.bones:
+        for con in [c for c in pb.constraints if c.name.startswith("LS ")]:
+            if remove_constraints:
+                pb.constraints.remove(con)
+            else:
+                con.mute = True
+    return action

@@ -242,6 +242,7 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
     rng = np.random.default_rng(settings.seed + 7919)
     steps = settings.steps
     characters, frame_time, last = [], None, settings.frame_start
+    template = body_mesh = None
     for i, ((loc, heading), style) in enumerate(zip(places, styles)):
         if progress:
             progress(f"generating {i + 1}/{settings.count}", i / max(settings.count, 1))
@@ -252,16 +253,41 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
         if settings.duration > 0:
             positions = positions[: max(2, int(round(settings.duration / ft)) + 1)]
         positions = face_forward(positions)
+        if template is None:
+            # one armature datablock (the skeleton's T-pose) and one body mesh for the crowd
+            if not hasattr(skeleton, "offsets"):
+                from types import SimpleNamespace
+
+                from .. import pose
+
+                skeleton = SimpleNamespace(joint_names=list(skeleton.joint_names), parents=skeleton.parents,
+                                           offsets=pose.rest_offsets(positions))
+            template = rig.build_skeleton_armature(f"{settings.name}_skeleton", skeleton, collection)
+            if settings.body:
+                from .body_mesh import build_body_mesh
+
+                body_mesh = build_body_mesh(template, f"{settings.name}_body")
         start = settings.frame_start + (int(rng.integers(0, settings.time_offset + 1)) if settings.time_offset else 0)
         character = rig.create_character(f"{settings.name}_{i + 1:03d}_{style}", skeleton, positions,
                                          frame_start=start, location=loc, heading=heading,
-                                         collection=collection, body=settings.body)
+                                         collection=collection, body=settings.body, template=template,
+                                         body_template=body_mesh, finish=False)
         root = bpy.data.objects[character.root]
         root["locostyle_style"] = style
         if settings.variation > 0:
             root.scale = (1.0 + float(rng.uniform(-settings.variation, settings.variation)),) * 3
         characters.append(character)
         last = max(last, start + len(positions) - 1)
+    if characters:
+        bpy.context.view_layer.update()  # builds the new objects' poses, once for the crowd
+        names = list(skeleton.joint_names)
+        for k, character in enumerate(characters):
+            rig.finish_character(character, names, settings.frame_start, settings.body, body_mesh,
+                                 collection=collection)
+            if progress and k % 10 == 0:
+                progress("rigging", k / len(characters))
+    if template is not None:
+        bpy.data.objects.remove(template, do_unlink=True)  # its data lives on in the characters
     if frame_time:
         from .importer import set_scene_timing
 
@@ -273,11 +299,26 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
 
 def bake_characters(characters: Sequence[rig.Character], frame_start: int, frame_end: int,
                     remove_drivers: bool = False, progress: Callable[[str, float], None] | None = None) -> list:
-    """Bake all characters in one pass over the frames; optionally delete their empties."""
+    """Bake characters: those on a shared T-pose skeleton (crowds) from their empties'
+    keys with rotations fitted in C (no frame stepping), the others by stepping the
+    frames once for all of them; optionally delete their empties afterwards."""
     objects = [bpy.data.objects[c.armature] for c in characters]
     t0 = time.perf_counter()
-    actions = bake_mod.bake_armatures(objects, frame_start, frame_end, remove_constraints=remove_drivers,
-                                      progress=(lambda f: progress("baking", f)) if progress else None)
+    solved = [o for o in objects if "locostyle_offsets" in o.data]
+    stepped = [o for o in objects if "locostyle_offsets" not in o.data]
+    actions = []
+    for k, (c, obj) in enumerate(zip(characters, objects)):
+        if obj in solved:
+            data = obj.data
+            offsets = np.asarray(data["locostyle_offsets"], dtype=np.float64).reshape(-1, 3)
+            names = [b.name for b in data.bones]
+            actions.append(bake_mod.bake_solved(obj, bpy.data.objects[c.root], names, offsets,
+                                                list(data["locostyle_parents"]), remove_drivers))
+            if progress and k % 10 == 0:
+                progress("baking", k / len(objects))
+    if stepped:
+        actions += bake_mod.bake_armatures(stepped, frame_start, frame_end, remove_constraints=remove_drivers,
+                                           progress=(lambda f: progress("baking", f)) if progress else None)
     if remove_drivers:
         for c in characters:
             rig.remove_drivers(c)

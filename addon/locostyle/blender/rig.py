@@ -150,14 +150,20 @@ def rest_from_positions(positions: np.ndarray, names: Sequence[str]) -> np.ndarr
 def build_skeleton_armature(name: str, skeleton, collection=None, heads: np.ndarray | None = None) -> bpy.types.Object:
     """An armature of the library's canonical skeleton (Blender axes); rest heads from
     ``heads`` when given (see ``rest_from_positions``), else a T-pose."""
-    if heads is None:
+    tpose = heads is None
+    if tpose:
         heads, parents = canonical_rest(skeleton)
     else:
         heads, parents = np.asarray(heads, dtype=np.float64), [int(p) for p in np.asarray(skeleton.parents)]
     names = list(skeleton.joint_names)
     tails = arm.bone_tails(parents, heads)
     refs = canonical_roll_refs(heads, tails, names)
-    return arm.create_armature(name, names, parents, heads, tails, refs, collection)
+    obj = arm.create_armature(name, names, parents, heads, tails, refs, collection)
+    if tpose:
+        # the solved bake (bake.bake_solved) needs the skeleton this rest pose came from
+        obj.data["locostyle_offsets"] = np.asarray(skeleton.offsets, dtype=np.float64).ravel().tolist()
+        obj.data["locostyle_parents"] = [int(p) for p in parents]
+    return obj
 
 
 def _constraint(pb, kind, target, name, **settings):
@@ -307,15 +313,17 @@ def create_character(name: str, skeleton, positions_y_up: np.ndarray, frame_star
                      location=(0.0, 0.0, 0.0), heading: float = 0.0, collection=None,
                      body: bool = True, template: bpy.types.Object | None = None,
                      body_template: bpy.types.Mesh | None = None, tune_poles: bool = True,
-                     limb_mode: str = 'AUTO') -> Character:
+                     limb_mode: str = 'AUTO', finish: bool = True) -> Character:
     """One position-driven character from sampled positions (F, J, 3) in metres, Y up.
 
     limb_mode: 'IK' (two-bone IK chains with poles, bone lengths kept), 'TRACK'
     (every joint exactly on its sample: COPY_LOCATION + DAMPED/LOCKED_TRACK on every
     bone) or 'AUTO': IK when the sampled bone lengths are constant (within 1 mm),
     TRACK otherwise (generated motion lets bone lengths breathe by a few mm).
-    ``template`` (an armature of the same skeleton) and ``body_template`` (its body
-    mesh) are reused as data when given."""
+    ``template`` (an armature of the same skeleton, e.g. its T-pose) and
+    ``body_template`` (its body mesh) are shared as data when given (crowds; always
+    TRACK then).  With ``finish=False`` the constraints and body are left to
+    ``finish_character`` so a crowd needs a single scene update for all its rigs."""
     collection = collection or bpy.context.scene.collection
     names = list(skeleton.joint_names)
     positions = arm.to_z_up(positions_y_up)
@@ -330,8 +338,8 @@ def create_character(name: str, skeleton, positions_y_up: np.ndarray, frame_star
     if template is not None:
         obj = bpy.data.objects.new(f"{name}_rig", template.data)
         collection.objects.link(obj)
-        for pb in obj.pose.bones:
-            pb.rotation_mode = 'QUATERNION'
+        if limb_mode == 'AUTO':  # a shared rest pose cannot match every motion's lengths
+            limb_mode = 'TRACK'
     else:
         obj = build_skeleton_armature(f"{name}_rig", skeleton, collection,
                                       heads=rest_from_positions(positions[0], names))
@@ -342,28 +350,43 @@ def create_character(name: str, skeleton, positions_y_up: np.ndarray, frame_star
     labels = names + list(poles)
     all_points = np.concatenate([positions, np.stack([poles[k] for k in poles], axis=1)], axis=1)
     created = create_empties(root.name, labels, all_points, root, frame_start, collection)
-    targets = [e.name for e in created]
-    empties = dict(zip(labels, created))
     for e in created:
         e["locostyle_target"] = root.name
-    bone_map = {n: n for n in names}
     if limb_mode == 'AUTO':
         limb_mode = 'IK' if is_rigid(positions, [int(p) for p in np.asarray(skeleton.parents)]) else 'TRACK'
-    add_constraints(obj, bone_map, empties, {k: empties[k] for k in poles}, limb_mode=limb_mode,
-                    exact_heads=limb_mode == 'TRACK')
     obj["locostyle_limb_mode"] = limb_mode
-    if tune_poles:
-        scene = bpy.context.scene
-        scene.frame_set(frame_start)
+    root["locostyle_frames"] = int(len(positions))
+    character = Character(root.name, obj.name, [e.name for e in created], None)
+    if finish:
+        if obj.pose is None:
+            bpy.context.view_layer.update()
+        finish_character(character, names, frame_start, body, body_template, tune_poles, collection)
+    return character
+
+
+def finish_character(character: Character, names: Sequence[str], frame_start: int = 1, body: bool = True,
+                     body_template: bpy.types.Mesh | None = None, tune_poles: bool = True,
+                     collection=None) -> Character:
+    """Constraints (and pole angles for IK limbs) and the body of a created character."""
+    obj = bpy.data.objects[character.armature]
+    root = bpy.data.objects[character.root]
+    labels = list(names) + list(LIMBS)
+    empties = {label: bpy.data.objects[f"{root.name}_{label}"] for label in labels
+               if f"{root.name}_{label}" in bpy.data.objects}
+    for pb in obj.pose.bones:
+        pb.rotation_mode = 'QUATERNION'
+    bone_map = {n: n for n in names}
+    limb_mode = obj.get("locostyle_limb_mode", 'IK')
+    add_constraints(obj, bone_map, empties, {k: empties[k] for k in LIMBS if k in empties}, limb_mode=limb_mode,
+                    exact_heads=limb_mode == 'TRACK')
+    if tune_poles and limb_mode == 'IK':
+        bpy.context.scene.frame_set(frame_start)
         choose_pole_angles(obj, bone_map, empties)
-    body_name = None
     if body:
         from .body_mesh import attach_body
 
-        body_obj = attach_body(obj, collection, mesh=body_template)
-        body_name = body_obj.name
-    root["locostyle_frames"] = int(len(positions))
-    return Character(root.name, obj.name, targets, body_name)
+        character.body = attach_body(obj, collection, mesh=body_template).name
+    return character
 
 
 def copy_pole_angles(source: bpy.types.Object, dest: bpy.types.Object) -> None:
