@@ -258,7 +258,7 @@ int main(int argc, char **argv)
     }
     if (all || !strcmp(what, "convae")) {
         int bs = b ? b : 64;
-        double s = bench_convae(bs, bs * 4, 1);
+        double s = bench_convae(bs, bs * (getenv("STEPS") ? atoi(getenv("STEPS")) : 6), 1);
         printf("convae train b%-4d      %8.1f clips/s (%.1f GFLOP/s-equivalent at 253 MFLOP/clip)\n",
                bs, s, s * 0.253);
     }

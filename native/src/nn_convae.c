@@ -19,10 +19,15 @@
  * writes [B, T, C] directly (row b*T/2+s holds frames 2s and 2s+1).  This is
  * exactly "repeat + conv K" (the parameters are still the K-tap kernel) at
  * 52% of the FLOPs, in the forward pass and in both backward GEMMs.
- * Measured on real mocap windows (bench/bench_nn_c.c unpool, 60 x 66,
- * 256 filters, k 25): see the report in bench/RESULTS.md (H2 section) and
- * the comment at measure time below:
- *   MEASURE: filled in from the run of `bench_nn_c unpool` (see below).
+ * Measured (bench/bench_nn_c.c `unpool`, 07:00 UTC, 1 thread, machine loaded
+ * by other work, CPU time): 992 real walk windows (143 bandai-namco-2 walk
+ * files, 60 x 66 features normalised per channel), 794 for training, 198
+ * held out; paper sizes (256 filters, kernel 25), dropout 0.25, Adam 1e-3,
+ * batch 64, 30 epochs, same seed:
+ *     repeat + polyphase : 434 clips/s, held-out RMS error 0.164 (17.6% of the data's RMS)
+ *     Holden random slot : 249 clips/s, held-out RMS error 0.177 (19.0%)
+ * The repeat scheme reconstructs unseen windows 8% better and trains 1.74x
+ * faster, so it is the default.
  *
  * Other savings: the encoder's input gradient is never computed (the input
  * is data), and the max-pool backward writes only the selected rows.
@@ -38,7 +43,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define ENC_CHUNK 64 /* clips per chunk in encode/decode */
+#ifndef ENC_CHUNK
+#define ENC_CHUNK 32 /* clips per chunk in encode/decode (8..64 measured alike; 64 slightly slower) */
+#endif
 
 struct ls_convae {
     ls_convae_config cfg;
@@ -433,18 +440,25 @@ int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *
             int r0 = s * B, bsz = n - r0 < B ? n - r0 : B;
             ls_gather_rows(w.xb, x, w.order + r0, bsz, TC);
             double loss = train_step(m, &w, bsz, &r);
-            /* a finite loss can still have an infinite float gradient (huge
-             * inputs): check it before the update touches the weights */
-            double gsq = ls_sumsq(m->grads, m->n_params);
-            if (!isfinite(loss) || !isfinite(gsq)) {
+            if (!isfinite((float)loss)) {
                 rc = ls_error_set(err, LS_ERR_NUMERIC,
-                                  "ls_convae_train: epoch %d step %d: reconstruction %s is not "
+                                  "ls_convae_train: epoch %d step %d: reconstruction loss is not "
                                   "finite; the weights of the last good step are kept",
-                                  e, s, isfinite(loss) ? "gradient" : "loss");
+                                  e, s);
+                break;
+            }
+            /* the gradient must be finite, and without clipping small enough
+             * that Adam's squares stay finite */
+            double ss = ls_sumsq(m->grads, m->n_params);
+            if (!isfinite(ss) || (!(tc->grad_clip > 0.0f) && ss > 1e36)) {
+                rc = ls_error_set(err, LS_ERR_NUMERIC,
+                                  "ls_convae_train: epoch %d step %d: the gradient is not finite "
+                                  "(loss %g); the weights of the last good step are kept",
+                                  e, s, loss);
                 break;
             }
             t++;
-            float gs = ls_clip_scale(tc->grad_clip > 0 ? gsq : 0.0, tc->grad_clip);
+            float gs = ls_clip_scale(ss, tc->grad_clip);
             ls_adam_step sw = ls_adam_coeffs(&opt, t, gs, tc->weight_decay_l1);
             ls_adam_step sb = ls_adam_coeffs(&opt, t, gs, 0.0f);
             ls_adam_update(m->params + m->we, m->grads + m->we, m->adam_m + m->we,

@@ -366,21 +366,16 @@ typedef struct grad_sink {
     ls_adam_step step;    /* for fused */
 } grad_sink;
 
-/* Backward through dense layer li: dy [rows, out] (pre-activation gradient),
- * x [rows, in] the layer input.  dx [dx_rows, in] = (or += when dx_acc)
- * dy[:dx_rows] w (before this step's update), when dx != NULL.  Then the
- * weight and bias gradients go to the sink. */
-static void layer_backward(ls_vae *m, int li, const float *dy, const float *x, int rows,
-                           float *dx, int dx_rows, int dx_acc, float *block,
-                           const grad_sink *sink)
+/* Parameter gradients of dense layer li from dy [rows, out] (pre-activation
+ * gradient) and its input x [rows, in], into the sink.  Fused: W is visited
+ * one cache-sized block at a time (rows, or columns for a wide layer): the
+ * block's gradient goes to the small workspace and its Adam update follows
+ * at once, so the weight gradient never travels to memory. */
+static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x, int rows,
+                              float *block, const grad_sink *sink)
 {
     const vae_layer *l = &m->layer[li];
     int in = l->in, out = l->out;
-    float *W = m->params + l->w, *b = m->params + l->b;
-    if (dx)
-        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, dx_rows, in, out, 1.0f, dy, out, W,
-                    in, dx_acc ? 1.0f : 0.0f, dx, in);
-    /* bias gradient */
     float *gb = sink->fused ? block + BLOCK_FLOATS : m->grads + l->b;
     memset(gb, 0, sizeof(float) * out);
     for (int r = 0; r < rows; r++) {
@@ -394,33 +389,18 @@ static void layer_backward(ls_vae *m, int li, const float *dy, const float *x, i
     }
     ls_adam_step bs = sink->step;
     bs.l1 = 0.0f; /* no penalty on biases */
-    ls_adam_update(b, gb, m->adam_m + l->b, m->adam_v + l->b, (size_t)out, &bs);
-    if (out >= in || out * 8 > BLOCK_FLOATS) {
-        /* row blocks of W: contiguous */
+    ls_adam_update(m->params + l->b, gb, m->adam_m + l->b, m->adam_v + l->b, (size_t)out, &bs);
+    if (in <= BLOCK_FLOATS && (out >= in || out * 8 > BLOCK_FLOATS)) {
         int rb = BLOCK_FLOATS / in;
-        if (rb < 1) rb = 1;
         for (int r0 = 0; r0 < out; r0 += rb) {
             int nr = out - r0 < rb ? out - r0 : rb;
-            if ((size_t)nr * in > BLOCK_FLOATS) nr = 1; /* only when in > BLOCK_FLOATS */
-            if ((size_t)in > BLOCK_FLOATS) {
-                /* a single row larger than the block: update column chunks */
-                for (int c0 = 0; c0 < in; c0 += BLOCK_FLOATS) {
-                    int nc = in - c0 < BLOCK_FLOATS ? in - c0 : BLOCK_FLOATS;
-                    cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, 1, nc, rows, 1.0f,
-                                dy + r0, out, x + c0, in, 0.0f, block, nc);
-                    size_t o = l->w + (size_t)r0 * in + c0;
-                    ls_adam_update(m->params + o, block, m->adam_m + o, m->adam_v + o,
-                                   (size_t)nc, &sink->step);
-                }
-                continue;
-            }
+            size_t o = l->w + (size_t)r0 * in;
             cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, nr, in, rows, 1.0f, dy + r0, out,
                         x, in, 0.0f, block, in);
-            size_t o = l->w + (size_t)r0 * in;
             ls_adam_update(m->params + o, block, m->adam_m + o, m->adam_v + o, (size_t)nr * in,
                            &sink->step);
         }
-    } else {
+    } else if (out * 8 <= BLOCK_FLOATS) {
         /* column blocks of a wide W (the first encoder layer) */
         int cb = BLOCK_FLOATS / out;
         for (int c0 = 0; c0 < in; c0 += cb) {
@@ -431,7 +411,27 @@ static void layer_backward(ls_vae *m, int li, const float *dy, const float *x, i
             ls_adam_update_2d(m->params + o, block, m->adam_m + o, m->adam_v + o, out, nc, in, nc,
                               &sink->step);
         }
+    } else {
+        /* rows longer than the workspace: one row, column chunks at a time */
+        for (int r0 = 0; r0 < out; r0++)
+            for (int c0 = 0; c0 < in; c0 += BLOCK_FLOATS) {
+                int nc = in - c0 < BLOCK_FLOATS ? in - c0 : BLOCK_FLOATS;
+                cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, 1, nc, rows, 1.0f, dy + r0,
+                            out, x + c0, in, 0.0f, block, nc);
+                size_t o = l->w + (size_t)r0 * in + c0;
+                ls_adam_update(m->params + o, block, m->adam_m + o, m->adam_v + o, (size_t)nc,
+                               &sink->step);
+            }
     }
+}
+
+/* dx [rows, in] = (or += when acc) dy [rows, out] W of layer li. */
+static void layer_input_grad(const ls_vae *m, int li, const float *dy, int rows, float *dx,
+                             int acc)
+{
+    const vae_layer *l = &m->layer[li];
+    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows, l->in, l->out, 1.0f, dy, l->out,
+                m->params + l->w, l->in, acc ? 1.0f : 0.0f, dx, l->in);
 }
 
 static void tanh_grad_inplace(float *g, const float *y, size_t n)
@@ -443,16 +443,18 @@ typedef struct step_losses {
     double total, rec, kl, style;
 } step_losses;
 
-/* Forward and loss of one batch (w->xb filled, B rows; eps drawn from r).
- * Fills the gradient of the loss w.r.t. the output in w->g_out. */
+/* Forward and loss of one batch (w->xb filled, B rows; eps drawn from r, or
+ * given).  Fills the gradient of the loss w.r.t. the output in w->g_out and
+ * the KL part of the gradients w.r.t. mu and logvar. */
 static step_losses batch_forward(ls_vae *m, vae_work *w, int B, int P,
-                                 const ls_style_target *style, ls_rng *r)
+                                 const ls_style_target *style, ls_rng *r, const float *eps)
 {
     const ls_vae_config *c = &m->cfg;
     int L = c->latent, D = c->input_dim, R = B + P;
     step_losses s = {0, 0, 0, 0};
     encoder_forward(m, w->xb, B, w->enc, w->mu, w->lv);
-    ls_rng_normal_fill(r, w->eps, (size_t)R * L);
+    if (eps) memcpy(w->eps, eps, sizeof(float) * (size_t)R * L);
+    else ls_rng_normal_fill(r, w->eps, (size_t)R * L);
     for (size_t i = 0; i < (size_t)B * L; i++)
         w->z[i] = w->mu[i] + expf(0.5f * w->lv[i]) * w->eps[i];
     memcpy(w->z + (size_t)B * L, w->eps + (size_t)B * L, sizeof(float) * (size_t)P * L);
@@ -469,20 +471,40 @@ static step_losses batch_forward(ls_vae *m, vae_work *w, int B, int P,
     return s;
 }
 
-/* Backward of the batch whose forward ran last; parameter gradients go to
- * the sink (fused Adam or m->grads). */
-static void batch_backward(ls_vae *m, vae_work *w, int B, int P, const grad_sink *sink)
+/* The pre-activation gradient, input and row count of layer li (valid after
+ * backward_activations). */
+static void layer_io(const ls_vae *m, const vae_work *w, int li, const float **dy,
+                     const float **x, int *rows)
+{
+    int n = m->cfg.n_hidden;
+    if (li < n) {
+        *dy = w->g_enc[li];
+        *x = li == 0 ? w->xb : w->enc[li - 1];
+        *rows = w->B;
+    } else if (li <= n + 1) {
+        *dy = li == n ? w->g_mu : w->g_lv;
+        *x = w->enc[n - 1];
+        *rows = w->B;
+    } else {
+        int j = li - n - 2;
+        *dy = j == n ? w->g_out : w->g_dec[j];
+        *x = j == 0 ? w->z : w->dec[j - 1];
+        *rows = w->R;
+    }
+}
+
+/* Stage 1 of the backward pass: every layer's pre-activation gradient, with
+ * the weights of this step (none is updated yet).  The first encoder
+ * layer's input gradient is never computed. */
+static void backward_activations(ls_vae *m, vae_work *w, int B)
 {
     const ls_vae_config *c = &m->cfg;
-    int n = c->n_hidden, L = c->latent, R = B + P;
-    /* decoder, from the output down */
+    int n = c->n_hidden, L = c->latent, R = w->R;
     const float *dy = w->g_out;
     for (int j = n; j >= 0; j--) {
         int li = n + 2 + j;
-        const float *x = j == 0 ? w->z : w->dec[j - 1];
         float *dx = j == 0 ? w->g_z : w->g_dec[j - 1];
-        int dx_rows = j == 0 ? B : R;
-        layer_backward(m, li, dy, x, R, dx, dx_rows, 0, w->block, sink);
+        layer_input_grad(m, li, dy, j == 0 ? B : R, dx, 0);
         if (j > 0) tanh_grad_inplace(dx, w->dec[j - 1], (size_t)R * m->layer[li].in);
         dy = dx;
     }
@@ -492,17 +514,63 @@ static void batch_backward(ls_vae *m, vae_work *w, int B, int P, const grad_sink
         w->g_mu[i] += gz;
         w->g_lv[i] += gz * w->eps[i] * 0.5f * expf(0.5f * w->lv[i]);
     }
-    /* heads */
     float *gh = w->g_enc[n - 1];
-    layer_backward(m, n, w->g_mu, w->enc[n - 1], B, gh, B, 0, w->block, sink);
-    layer_backward(m, n + 1, w->g_lv, w->enc[n - 1], B, gh, B, 1, w->block, sink);
+    layer_input_grad(m, n, w->g_mu, B, gh, 0);
+    layer_input_grad(m, n + 1, w->g_lv, B, gh, 1);
     tanh_grad_inplace(gh, w->enc[n - 1], (size_t)B * c->hidden[n - 1]);
-    for (int i = n - 1; i >= 0; i--) {
-        const float *x = i == 0 ? w->xb : w->enc[i - 1];
-        float *dx = i == 0 ? NULL : w->g_enc[i - 1];
-        layer_backward(m, i, w->g_enc[i], x, B, dx, B, 0, w->block, sink);
-        if (dx) tanh_grad_inplace(dx, w->enc[i - 1], (size_t)B * c->hidden[i - 1]);
+    for (int i = n - 1; i >= 1; i--) {
+        layer_input_grad(m, i, w->g_enc[i], B, w->g_enc[i - 1], 0);
+        tanh_grad_inplace(w->g_enc[i - 1], w->enc[i - 1], (size_t)B * c->hidden[i - 1]);
     }
+}
+
+static float max_abs(const float *x, size_t n)
+{
+    float mx = 0.0f;
+    for (size_t i = 0; i < n; i++) {
+        float a = fabsf(x[i]);
+        if (!(a <= mx)) mx = a; /* NaN propagates */
+    }
+    return mx;
+}
+
+/* True when every parameter gradient is certainly finite with a finite
+ * square: |dW_ij| <= rows * max|dy| * max|x| <= 1e18 for every layer. */
+static int param_grads_safe(const ls_vae *m, const vae_work *w)
+{
+    for (int li = 0; li < m->n_layers; li++) {
+        const float *dy, *x;
+        int rows;
+        layer_io(m, w, li, &dy, &x, &rows);
+        double gy = max_abs(dy, (size_t)rows * m->layer[li].out);
+        double gx = max_abs(x, (size_t)rows * m->layer[li].in);
+        if (!(rows * gy * (gx > 1.0 ? gx : 1.0) <= 1e18)) return 0;
+    }
+    return 1;
+}
+
+/* Backward pass and Adam step t.  Returns LS_OK, or LS_ERR_NUMERIC (nothing
+ * updated) when the gradient is not finite (or, without clipping, so large
+ * that its square overflows). */
+static int batch_backward_update(ls_vae *m, vae_work *w, int B, const ls_adam *opt, long t,
+                                 float clip)
+{
+    backward_activations(m, w, B);
+    grad_sink sink;
+    sink.fused = !(clip > 0.0f) && param_grads_safe(m, w);
+    sink.step = ls_adam_coeffs(opt, t, 1.0f, 0.0f);
+    for (int li = m->n_layers - 1; li >= 0; li--) {
+        const float *dy, *x;
+        int rows;
+        layer_io(m, w, li, &dy, &x, &rows);
+        layer_param_grads(m, li, dy, x, rows, w->block, &sink);
+    }
+    if (sink.fused) return LS_OK;
+    double ss = ls_sumsq(m->grads, m->n_params);
+    if (!isfinite(ss) || (!(clip > 0.0f) && ss > 1e36)) return LS_ERR_NUMERIC;
+    ls_adam_step st = ls_adam_coeffs(opt, t, ls_clip_scale(ss, clip), 0.0f);
+    ls_adam_update(m->params, m->grads, m->adam_m, m->adam_v, m->n_params, &st);
+    return LS_OK;
 }
 
 static int check_style(const ls_vae *m, const ls_style_target *s, ls_error *err)
@@ -566,8 +634,8 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
         for (int s = 0; s < steps; s++) {
             int r0 = s * B, bsz = n - r0 < B ? n - r0 : B;
             ls_gather_rows(w.xb, x, w.order + r0, bsz, (size_t)D);
-            step_losses sl = batch_forward(m, &w, bsz, P, style, &r);
-            if (!isfinite(sl.total)) {
+            step_losses sl = batch_forward(m, &w, bsz, P, style, &r, NULL);
+            if (!isfinite((float)sl.total)) {
                 rc = ls_error_set(err, LS_ERR_NUMERIC,
                                   "ls_vae_train: epoch %d step %d: loss is not finite "
                                   "(reconstruction %g, kl %g, style %g); the weights of the last "
@@ -575,16 +643,16 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
                                   e, s, sl.rec, sl.kl, sl.style);
                 break;
             }
-            t++;
-            grad_sink sink;
-            sink.fused = !(tc->grad_clip > 0.0f);
-            sink.step = ls_adam_coeffs(&opt, t, 1.0f, 0.0f);
-            batch_backward(m, &w, bsz, P, &sink);
-            if (!sink.fused) {
-                float gs = ls_clip_scale(ls_sumsq(m->grads, m->n_params), tc->grad_clip);
-                ls_adam_step st = ls_adam_coeffs(&opt, t, gs, 0.0f);
-                ls_adam_update(m->params, m->grads, m->adam_m, m->adam_v, m->n_params, &st);
+            w.B = bsz;
+            w.R = bsz + P;
+            if (batch_backward_update(m, &w, bsz, &opt, t + 1, tc->grad_clip)) {
+                rc = ls_error_set(err, LS_ERR_NUMERIC,
+                                  "ls_vae_train: epoch %d step %d: the gradient is not finite "
+                                  "(loss %g); the weights of the last good step are kept",
+                                  e, s, sl.total);
+                break;
             }
+            t++;
             float lv[4] = {(float)sl.total, (float)sl.rec, (float)sl.kl, (float)sl.style};
             sum[0] += sl.total * bsz;
             sum[1] += sl.rec * bsz;
@@ -617,31 +685,23 @@ double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
 double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
                         const ls_style_target *style, float *grads)
 {
-    int P = style ? style->prior_samples : 0, L = m->cfg.latent, D = m->cfg.input_dim;
+    int P = style ? style->prior_samples : 0, D = m->cfg.input_dim;
     vae_work w;
     if (work_alloc(&w, m, B, P, B, style ? style->time : 0, style ? style->channels : 0))
         return NAN;
     memcpy(w.xb, x, sizeof(float) * (size_t)B * D);
-    /* batch_forward draws eps from the generator; replay the given noise by
-     * running it with a generator and then overwriting: simpler to inline */
-    encoder_forward(m, w.xb, B, w.enc, w.mu, w.lv);
-    memcpy(w.eps, eps, sizeof(float) * (size_t)(B + P) * L);
-    for (size_t i = 0; i < (size_t)B * L; i++)
-        w.z[i] = w.mu[i] + expf(0.5f * w.lv[i]) * w.eps[i];
-    memcpy(w.z + (size_t)B * L, w.eps + (size_t)B * L, sizeof(float) * (size_t)P * L);
-    decoder_forward(m, w.z, B + P, w.dec, w.out);
-    memset(w.g_out, 0, sizeof(float) * (size_t)(B + P) * D);
-    double loss = ls_mse_loss(w.g_out, w.out, w.xb, B, (size_t)D, 1.0f);
-    memset(w.g_mu, 0, sizeof(float) * (size_t)B * L);
-    memset(w.g_lv, 0, sizeof(float) * (size_t)B * L);
-    loss += ls_kl_loss(w.g_mu, w.g_lv, w.mu, w.lv, B, L, 1.0f);
-    if (style)
-        loss += ls_gram_loss(w.g_out, w.out, style->gram, style->alpha, B + P, style->time,
-                             style->channels, w.gram_ws);
+    step_losses sl = batch_forward(m, &w, B, P, style, NULL, eps);
+    double loss = sl.total;
     if (grads) {
         grad_sink sink;
         memset(&sink, 0, sizeof sink);
-        batch_backward(m, &w, B, P, &sink);
+        backward_activations(m, &w, B);
+        for (int li = 0; li < m->n_layers; li++) {
+            const float *dy, *xi;
+            int rows;
+            layer_io(m, &w, li, &dy, &xi, &rows);
+            layer_param_grads(m, li, dy, xi, rows, w.block, &sink);
+        }
         memcpy(grads, m->grads, sizeof(float) * m->n_params);
     }
     work_free(&w);

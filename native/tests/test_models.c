@@ -231,6 +231,33 @@ static void test_vae_cancel_and_nan_keep_last_weights(void)
     CHECK(strstr(err.message, "not finite") != NULL);
     CHECK(rec.calls >= 1);
     CHECK(memcmp(copy, ls_vae_params(m), sizeof(float) * np) == 0);
+    /* finite loss but a gradient whose squares overflow (huge data, fresh
+     * model): without clipping, stopped before any update; with clipping
+     * the step is clipped and the weights stay finite */
+    for (int clip = 0; clip < 2; clip++) {
+        ls_vae *f = NULL;
+        CHECK(ls_vae_create(&f, &c, 2, &err) == LS_OK);
+        if (!f) break;
+        float *big = toy_rows(n, c.input_dim, 6);
+        for (int i = 0; i < n * c.input_dim; i++) big[i] *= 1e17f;
+        tc.learning_rate = 1e-3f;
+        tc.grad_clip = clip ? 1.0f : 0.0f;
+        memcpy(copy, ls_vae_params(f), sizeof(float) * np);
+        recorder rf = {0, 0, 0, np, ls_vae_params(f), copy, {0}, 0};
+        rc = ls_vae_train(f, big, n, NULL, &tc, record_progress, &rf, NULL, &err);
+        if (!clip) {
+            CHECK(rc == LS_ERR_NUMERIC);
+            CHECK(strstr(err.message, "gradient is not finite") != NULL);
+            CHECK(memcmp(copy, ls_vae_params(f), sizeof(float) * np) == 0);
+        }
+        for (size_t i = 0; i < np; i++)
+            if (!isfinite(ls_vae_params(f)[i])) {
+                CHECK(isfinite(ls_vae_params(f)[i]));
+                break;
+            }
+        free(big);
+        ls_vae_free(f);
+    }
     free(copy);
     free(x);
     ls_vae_free(m);
@@ -435,6 +462,32 @@ static void test_convae_training(void)
     rc2.cancel_at = 0;
     CHECK(ls_convae_train(a, x, n, &tc, record_progress, &rc2, NULL, &err) == LS_ERR_NUMERIC);
     CHECK(memcmp(copy, ls_convae_params(a), sizeof(float) * np) == 0);
+    /* huge data on a fresh model: a finite loss with a gradient whose squares
+     * overflow stops before any update (no clipping); clipped, weights stay finite */
+    for (int clip = 0; clip < 2; clip++) {
+        ls_convae *f = NULL;
+        CHECK(ls_convae_create(&f, &c, 5, &err) == LS_OK);
+        if (!f) break;
+        float *big = toy_windows(n, c.window, c.channels, 7);
+        for (int i = 0; i < n * c.window * c.channels; i++) big[i] *= 1e17f;
+        tc.learning_rate = 1e-3f;
+        tc.grad_clip = clip ? 1.0f : 0.0f;
+        memcpy(copy, ls_convae_params(f), sizeof(float) * np);
+        recorder rf = {0, 0, 0, np, ls_convae_params(f), copy, {0}, 0};
+        int rc = ls_convae_train(f, big, n, &tc, record_progress, &rf, NULL, &err);
+        if (!clip) {
+            CHECK(rc == LS_ERR_NUMERIC);
+            CHECK(strstr(err.message, "gradient is not finite") != NULL);
+            CHECK(memcmp(copy, ls_convae_params(f), sizeof(float) * np) == 0);
+        }
+        for (size_t i = 0; i < np; i++)
+            if (!isfinite(ls_convae_params(f)[i])) {
+                CHECK(isfinite(ls_convae_params(f)[i]));
+                break;
+            }
+        free(big);
+        ls_convae_free(f);
+    }
     /* bad arguments */
     ls_convae_config bad = c;
     ls_convae *z = NULL;
