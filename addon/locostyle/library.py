@@ -310,7 +310,7 @@ class Library:
                       frame_time=float(meta["frame_time"]), settings=meta.get("settings", {}),
                       styles=styles, training_files=meta.get("training_files", []),
                       timings=meta.get("timings", {}))
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
             if isinstance(exc, ModelError):
                 raise
             raise ModelError(f"'{path}': malformed style library metadata ({exc!r})") from None
