@@ -156,6 +156,10 @@ class Gait:
     arm_abduction: float = 7.0     # arms away from the body
     elbow_bend: float = 18.0       # mean elbow flexion
     elbow_swing: float = 0.45      # extra elbow flexion per degree of forward arm swing
+    curve_bias: float = 0.0        # mean path curvature, rad/m (+ = turning left)
+    curve_wave: float = 0.0        # amplitude of a curvature wave along the path, rad/m
+    curve_length: float = 8.0      # wavelength of that wave, m
+    curve_phase: float = 0.0       # its phase, rad
     stand_before: float = 1.0      # standing still at the start
     stand_after: float = 1.0       # standing still at the end
 
@@ -215,6 +219,9 @@ def draw_neutral(rng: np.random.Generator, duration: float) -> Gait:
         arm_abduction=rng.uniform(5.0, 10.0), elbow_bend=rng.uniform(10.0, 22.0),
         elbow_swing=rng.uniform(0.3, 0.6),
         stand_before=rng.uniform(1.0, 1.5), stand_after=rng.uniform(0.8, 1.4))
+    if rng.uniform() < 0.75:       # most walks follow a gently curving path
+        g = replace(g, curve_bias=rng.uniform(-0.1, 0.1), curve_wave=rng.uniform(0.03, 0.15),
+                    curve_length=rng.uniform(6.0, 12.0), curve_phase=rng.uniform(0, 2 * np.pi))
     return replace(g, steady_steps=steady_steps_for(g, duration))
 
 
@@ -344,6 +351,46 @@ def min_filter(x: np.ndarray, radius: int) -> np.ndarray:
     idx = np.clip(np.arange(len(x))[:, None] + np.arange(-radius, radius + 1)[None, :],
                   0, len(x) - 1)
     return x[idx].min(1)
+
+
+# ---------------------------------------------------------------------------------------
+# The walking path: arc length s -> ground point and heading
+class WalkPath:
+    """A ground curve by its curvature: kappa(s) = bias + wave * sin(2 pi s / length + phase),
+    faded in after the first metre (the first steps go straight). Heading psi(s) has
+    forward = (sin psi, 0, cos psi); the left normal is (cos psi, 0, -sin psi)."""
+
+    def __init__(self, g: Gait, s_max: float, ds: float = 0.005):
+        self.s = np.arange(-3.0, s_max + 3.0, ds)
+        fade = smoothstep((self.s - 0.8) / 1.5)
+        kappa = fade * (g.curve_bias + g.curve_wave *
+                        np.sin(2 * np.pi * self.s / g.curve_length + g.curve_phase))
+        psi = np.concatenate([[0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]) * ds)])
+        psi -= np.interp(0.0, self.s, psi)
+        fx, fz = np.sin(psi), np.cos(psi)
+        x = np.concatenate([[0.0], np.cumsum(0.5 * (fx[1:] + fx[:-1]) * ds)])
+        z = np.concatenate([[0.0], np.cumsum(0.5 * (fz[1:] + fz[:-1]) * ds)])
+        self.psi, self.x, self.z = psi, x - np.interp(0.0, self.s, x), z - np.interp(0.0, self.s, z)
+
+    def heading(self, s) -> np.ndarray:
+        return np.interp(s, self.s, self.psi)
+
+    def point(self, s, lateral) -> np.ndarray:
+        """World ground points (..., 3) at arc length s, `lateral` metres to the left."""
+        psi = self.heading(s)
+        x = np.interp(s, self.s, self.x) + lateral * np.cos(psi)
+        z = np.interp(s, self.s, self.z) - lateral * np.sin(psi)
+        return np.stack([x, np.zeros_like(x), z], -1)
+
+
+def bend_plan(plan: "Plan", path: WalkPath) -> None:
+    """Move the footprints from path coordinates (lateral, -, s) onto the curved path."""
+    for side in plan.feet:
+        for st in side:
+            lat, s = float(st.ankle[0]), float(st.ankle[2])
+            p = path.point(np.array(s), np.array(lat))
+            st.ankle = np.array([float(p[0]), ANKLE_M, float(p[2])])
+            st.yaw = float(st.yaw + path.heading(s))
 
 
 # ---------------------------------------------------------------------------------------
@@ -570,6 +617,8 @@ def synthesise(g: Gait, seed: int) -> Walk:
     """One walk from standing to standing, as BVH channel values."""
     rng = np.random.default_rng(seed)
     plan = plan_steps(g, rng)
+    path = WalkPath(g, plan.strikes[-1][2])
+    bend_plan(plan, path)
     n = int(math.ceil(plan.end_time / FRAME_TIME)) + 1
     t = np.arange(n) * FRAME_TIME
     tracks = [foot_track(plan.feet[s], t, g.swing_lift, g.min_raise) for s in (0, 1)]
@@ -602,15 +651,17 @@ def synthesise(g: Gait, seed: int) -> Walk:
             [end_z - 0.025, end_z, end_z])
     z = pchip(fk_t, fk_z, t)
     x = a_sway * g.sway * np.sin(theta)
+    ground = path.point(z, x)                 # the pelvis over the curved path
+    heading_t = path.heading(z)
 
     # pelvis orientation (walk frame)
     turn = -deg(g.pelvis_turn) * a_osc * np.cos(theta)          # left hip forward at left strike
     drop = deg(g.pelvis_drop) * a_osc * np.sin(theta)           # swing side drops
     tilt = np.full(n, deg(g.pelvis_tilt))
-    r_pelvis = mul(rot_y(turn), rot_z(drop), rot_x(tilt))
+    r_pelvis = mul(rot_y(heading_t + turn), rot_z(drop), rot_x(tilt))
 
     # pelvis height: the highest the legs allow, with the stance knee a little bent
-    hips_xz = np.stack([x, np.zeros(n), z], 1)
+    hips_xz = ground
     ymax = np.full(n, np.inf)
     reach = LEG_M * g.knee_reach
     for s, sign in ((0, 1.0), (1, -1.0)):
@@ -627,7 +678,7 @@ def synthesise(g: Gait, seed: int) -> Walk:
         ymax = np.minimum(ymax, ank[:, 1] + np.sqrt(r * r - dh2) - off[:, 1])
     y = gaussian(min_filter(ymax, 4), 1.6)
     y = np.minimum(y, ymax)
-    hips = np.stack([x, y, z], 1)
+    hips = ground + np.stack([np.zeros(n), y, np.zeros(n)], 1)
 
     # legs
     leg_rot = {}
@@ -665,7 +716,7 @@ def synthesise(g: Gait, seed: int) -> Walk:
     r_neck_world = r_chest_world @ r_neck
     # the head keeps its gaze: facing the walk direction, pitched by gaze_pitch (+ bob)
     nod = deg(1.0) * a_osc * np.cos(2 * theta)
-    r_head_world = rot_y(np.zeros(n)) @ rot_x(deg(g.gaze_pitch) + nod)
+    r_head_world = rot_y(heading_t) @ rot_x(deg(g.gaze_pitch) + nod)
     r_head = np.swapaxes(r_neck_world, -1, -2) @ r_head_world
     # split the head correction between neck and head (less stiff)
     neck_extra = euler_zxy(r_head) * 0.35

@@ -68,25 +68,30 @@ def gait_stats(path: Path) -> dict:
     pos, ft = canonical(path)
     v = ground_speed(pos, ft)
     steady = v > 0.8 * np.percentile(v, 95)
-    direction = pos[-1, 0, [0, 2]] - pos[0, 0, [0, 2]]
-    direction /= np.linalg.norm(direction)
+    # facing per frame from the hips' across vector (the walks may curve)
+    across = pos[:, sk.UPPER_LEG_L, [0, 2]] - pos[:, sk.UPPER_LEG_R, [0, 2]]
+    facing = np.stack([-across[:, 1], across[:, 0]], 1)
+    facing /= np.linalg.norm(facing, axis=1, keepdims=True)
     # touchdowns: starts of the runs where the toe sits at its rest height
     strikes = []
     for toe in (sk.TOES_L, sk.TOES_R):
         rest = np.percentile(pos[:, toe, 1], 5)
         for a, _ in runs(np.abs(pos[:, toe, 1] - rest) < 0.003):
             if a > 0:
-                strikes.append((a, pos[a, toe, [0, 2]] @ direction))
-    strikes.sort()
-    z = np.array([s[1] for s in strikes])
-    steps = np.diff(z)
+                strikes.append((a, pos[a, toe, [0, 2]]))
+    strikes.sort(key=lambda s: s[0])
+    prints = np.array([s[1] for s in strikes])
+    steps = np.linalg.norm(np.diff(prints, axis=0), axis=1)   # toe to toe on the ground
     frames = np.diff([s[0] for s in strikes])
     mid = slice(2, len(steps) - 2)
-    hand = 0.5 * ((pos[:, sk.JOINT_INDEX["Hand_L"], [0, 2]] - pos[:, 0, [0, 2]]) @ direction +
-                  (pos[:, sk.JOINT_INDEX["Hand_R"], [0, 2]] - pos[:, 0, [0, 2]]) @ direction)
-    hand_l = (pos[:, sk.JOINT_INDEX["Hand_L"], [0, 2]] - pos[:, 0, [0, 2]]) @ direction
+
+    def forward(joint):
+        return np.einsum("fi,fi->f", pos[:, joint, [0, 2]] - pos[:, 0, [0, 2]], facing)
+
+    hand_l = forward(sk.JOINT_INDEX["Hand_L"])
+    hand = 0.5 * (hand_l + forward(sk.JOINT_INDEX["Hand_R"]))
     neck = pos[:, sk.JOINT_INDEX["Neck"]] - pos[:, sk.HIPS]
-    lean = np.degrees(np.arctan2(neck[:, [0, 2]] @ direction, neck[:, 1]))
+    lean = np.degrees(np.arctan2(np.einsum("fi,fi->f", neck[:, [0, 2]], facing), neck[:, 1]))
     head = pos[:, sk.JOINT_INDEX["Head"], 1] - pos[:, sk.JOINT_INDEX["Neck"], 1]
     sv = steady[:len(hand_l)]
     return {
@@ -180,6 +185,16 @@ def test_neutral_walks_vary_naturally():
     assert 0.55 < step.mean() < 0.8 and step.std() > 0.02
     assert 1.6 < cadence.mean() < 2.2                 # steps per second (~100-130 / min)
     assert swing.std() > 0.02
+    # most walks curve gently, some go straight
+    from locostyle import features
+    turns = []
+    for f in bundled():
+        if style_of(f) == "normal":
+            pos, ft = canonical(f)
+            heading = features.root_trajectory(pos, ft)[1]
+            turns.append(abs(np.degrees(heading[-1] - heading[0])))
+    turns = np.array(turns)
+    assert (turns > 15).sum() >= 6 and (turns < 3).sum() >= 3 and turns.max() < 90
 
 
 def test_styles_differ_as_named():
