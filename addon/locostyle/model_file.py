@@ -140,12 +140,22 @@ def _int_field(cfg: Mapping[str, Any], key: str, where: str, lo: int = 1, hi: in
     return v
 
 
-def _build(kind: str, cfg: Any, where: str) -> Model:
+def _check_size(kind: str, cfg: Mapping[str, Any], at_least: int, available: int, where: str) -> None:
+    """Refuse a config that needs more parameters than the file holds before building it
+    (a small crafted file must not make loading allocate gigabytes)."""
+    _need(at_least <= available, where,
+          f"the {kind} config {cfg} needs at least {at_least} parameters but tensor 'params' "
+          f"holds {available} (the model is not built)")
+
+
+def _build(kind: str, cfg: Any, where: str, available: int) -> Model:
     _need(isinstance(cfg, dict), where, "model config is missing")
     if kind == "convae":
         c = {k: _int_field(cfg, k, where) for k in ("channels", "filters", "kernel", "window")}
         d = cfg.get("dropout", 0.0)
         _need(isinstance(d, (int, float)) and 0.0 <= d < 1.0, where, f"config field 'dropout' is {d!r}")
+        # encoder and decoder convolution weights alone
+        _check_size(kind, cfg, 2 * c["channels"] * c["filters"] * c["kernel"], available, where)
         try:
             return nn.ConvAE(dropout=float(d), **c)
         except ValueError as exc:
@@ -154,8 +164,11 @@ def _build(kind: str, cfg: Any, where: str) -> Model:
     _need(isinstance(hidden, list) and 1 <= len(hidden) <= 8
           and all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= 1 << 20 for w in hidden),
           where, f"config field 'hidden' must be a list of 1..8 widths, got {hidden!r}")
+    input_dim = _int_field(cfg, "input_dim", where)
+    # the first encoder and the last decoder weight matrices alone
+    _check_size(kind, cfg, 2 * input_dim * hidden[0], available, where)
     try:
-        return nn.VAE(input_dim=_int_field(cfg, "input_dim", where), hidden=tuple(hidden),
+        return nn.VAE(input_dim=input_dim, hidden=tuple(hidden),
                       latent=_int_field(cfg, "latent", where))
     except ValueError as exc:
         raise ModelError(f"{where}: invalid VAE config {cfg}: {exc}") from None
@@ -189,9 +202,9 @@ def from_entries(tensors: Mapping[str, np.ndarray], meta: Any, prefix: str = "",
             if isinstance(v, tuple):
                 v = list(v)
             _need(got == v, where, f"config '{k}' is {got!r}, expected {v!r}")
-    model = _build(kind, cfg, where)
     params = tensors.get(prefix + "params")
     _need(params is not None, where, f"tensor '{prefix}params' is missing")
+    model = _build(kind, cfg, where, int(params.size))
     _need(params.dtype == np.float32 and params.ndim == 1, where,
           f"tensor '{prefix}params' must be a float32 vector, got {params.dtype} {params.shape}")
     _need(meta.get("num_params") == params.size, where,
