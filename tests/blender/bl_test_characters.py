@@ -72,6 +72,16 @@ def test_tiny_library_three_characters_baked():
         assert err.max() < 0.005, f"character {i}: joints off by {err.max():.4f} m"
         # the bake plays without the rig: constraints are muted
         assert all(c.mute for pb in obj.pose.bones for c in pb.constraints if c.name.startswith("LS "))
+    # baked straight from the positions (no empties, no constraints): the same accuracy
+    direct = lsb.generate(library=str(path), style="neutral", count=1, seed=11, steps=5, remove_drivers=True,
+                          name="direct")[0]
+    assert not [o for o in direct.parent.children if o.get("locostyle_target")]
+    assert not any(c for pb in direct.pose.bones for c in pb.constraints)
+    sampled = synthesis.generate_motion(lib, style="neutral", steps=5, seed=11).positions
+    start = int(direct.animation_data.action.frame_range[0])
+    err = blutil.joint_errors(direct, blutil.expected_world(rig.Character(direct.parent.name, direct.name, []),
+                                                            sampled), start, NAMES)
+    assert err.max() < 0.005, f"direct bake: joints off by {err.max():.4f} m"
     # the three characters do not walk identically
     a = np.array(rigs[0].animation_data.action.fcurves[5].keyframe_points[10].co)
     b = np.array(rigs[1].animation_data.action.fcurves[5].keyframe_points[10].co)

@@ -176,11 +176,16 @@ def solved_basis(obj: bpy.types.Object, positions_y_up: np.ndarray, offsets: np.
 
 
 def bake_solved(obj: bpy.types.Object, root: bpy.types.Object, joint_names: Sequence[str],
-                offsets: np.ndarray, parents: Sequence[int], remove_constraints: bool = False) -> bpy.types.Action:
+                offsets: np.ndarray, parents: Sequence[int], remove_constraints: bool = False,
+                positions: np.ndarray | None = None, frame_start: int = 1) -> bpy.types.Action:
     """Bake one LocoStyle character without stepping frames: read its joint empties'
-    keys, fit rotations in C, add the translations that make every joint exact, and
-    write the action.  The armature must be in the skeleton's T-pose rest (crowds)."""
-    positions, start = empties_positions(root, joint_names)
+    keys (or take ``positions`` (F, J, 3), Blender axes, the root's space, from
+    ``frame_start``), fit rotations in C, add the translations that make every joint
+    exact, and write the action.  The armature must be in the skeleton's T-pose rest."""
+    if positions is None:
+        positions, start = empties_positions(root, joint_names)
+    else:
+        positions, start = np.asarray(positions, dtype=np.float64), frame_start
     # empties live in the root's space; the armature is parented to the root at identity
     local = np.linalg.inv(np.array(obj.matrix_parent_inverse) @ np.array(obj.matrix_basis))
     positions = positions @ local[:3, :3].T + local[:3, 3]

@@ -16,6 +16,7 @@ from typing import Callable, Sequence
 import bpy
 import numpy as np
 
+from . import armature as arm
 from . import bake as bake_mod
 from . import rig
 
@@ -243,6 +244,9 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
     steps = settings.steps
     characters, frame_time, last = [], None, settings.frame_start
     template = body_mesh = None
+    # baked and drivers removed anyway: skip the empties and constraints, bake from positions
+    direct = settings.bake and settings.remove_drivers
+    direct_positions: dict[str, tuple[np.ndarray, int]] = {}
     for i, ((loc, heading), style) in enumerate(zip(places, styles)):
         if progress:
             progress(f"generating {i + 1}/{settings.count}", i / max(settings.count, 1))
@@ -271,7 +275,9 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
         character = rig.create_character(f"{settings.name}_{i + 1:03d}_{style}", skeleton, positions,
                                          frame_start=start, location=loc, heading=heading,
                                          collection=collection, body=settings.body, template=template,
-                                         body_template=body_mesh, finish=False)
+                                         body_template=body_mesh, finish=False, drivers=not direct)
+        if direct:
+            direct_positions[character.armature] = (arm.to_z_up(positions), start)
         root = bpy.data.objects[character.root]
         root["locostyle_style"] = style
         if settings.variation > 0:
@@ -293,12 +299,14 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
 
         set_scene_timing(scene, frame_time, last - settings.frame_start + 1, settings.frame_start)
     if settings.bake and characters:
-        bake_characters(characters, settings.frame_start, last, settings.remove_drivers, progress)
+        bake_characters(characters, settings.frame_start, last, settings.remove_drivers, progress,
+                        direct_positions)
     return characters
 
 
 def bake_characters(characters: Sequence[rig.Character], frame_start: int, frame_end: int,
-                    remove_drivers: bool = False, progress: Callable[[str, float], None] | None = None) -> list:
+                    remove_drivers: bool = False, progress: Callable[[str, float], None] | None = None,
+                    positions: dict | None = None) -> list:
     """Bake characters: those on a shared T-pose skeleton (crowds) from their empties'
     keys with rotations fitted in C (no frame stepping), the others by stepping the
     frames once for all of them; optionally delete their empties afterwards."""
@@ -312,16 +320,17 @@ def bake_characters(characters: Sequence[rig.Character], frame_start: int, frame
             data = obj.data
             offsets = np.asarray(data["locostyle_offsets"], dtype=np.float64).reshape(-1, 3)
             names = [b.name for b in data.bones]
+            given, start = (positions or {}).get(obj.name, (None, frame_start))
             actions.append(bake_mod.bake_solved(obj, bpy.data.objects[c.root], names, offsets,
-                                                list(data["locostyle_parents"]), remove_drivers))
+                                                list(data["locostyle_parents"]), remove_drivers,
+                                                positions=given, frame_start=start))
             if progress and k % 10 == 0:
                 progress("baking", k / len(objects))
     if stepped:
         actions += bake_mod.bake_armatures(stepped, frame_start, frame_end, remove_constraints=remove_drivers,
                                            progress=(lambda f: progress("baking", f)) if progress else None)
     if remove_drivers:
-        for c in characters:
-            rig.remove_drivers(c)
+        rig.remove_drivers_of(characters)
     if progress:
         progress(f"baked {len(objects)} characters in {time.perf_counter() - t0:.1f} s", 1.0)
     return actions

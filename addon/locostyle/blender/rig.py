@@ -313,7 +313,7 @@ def create_character(name: str, skeleton, positions_y_up: np.ndarray, frame_star
                      location=(0.0, 0.0, 0.0), heading: float = 0.0, collection=None,
                      body: bool = True, template: bpy.types.Object | None = None,
                      body_template: bpy.types.Mesh | None = None, tune_poles: bool = True,
-                     limb_mode: str = 'AUTO', finish: bool = True) -> Character:
+                     limb_mode: str = 'AUTO', finish: bool = True, drivers: bool = True) -> Character:
     """One position-driven character from sampled positions (F, J, 3) in metres, Y up.
 
     limb_mode: 'IK' (two-bone IK chains with poles, bone lengths kept), 'TRACK'
@@ -323,7 +323,9 @@ def create_character(name: str, skeleton, positions_y_up: np.ndarray, frame_star
     ``template`` (an armature of the same skeleton, e.g. its T-pose) and
     ``body_template`` (its body mesh) are shared as data when given (crowds; always
     TRACK then).  With ``finish=False`` the constraints and body are left to
-    ``finish_character`` so a crowd needs a single scene update for all its rigs."""
+    ``finish_character`` so a crowd needs a single scene update for all its rigs.
+    ``drivers=False`` makes no empties and no constraints (for a crowd that is baked
+    straight from its positions and would delete them anyway)."""
     collection = collection or bpy.context.scene.collection
     names = list(skeleton.joint_names)
     positions = arm.to_z_up(positions_y_up)
@@ -346,12 +348,14 @@ def create_character(name: str, skeleton, positions_y_up: np.ndarray, frame_star
     obj.parent = root
     obj["locostyle_character"] = root.name
 
-    poles = pole_positions(positions, names)
-    labels = names + list(poles)
-    all_points = np.concatenate([positions, np.stack([poles[k] for k in poles], axis=1)], axis=1)
-    created = create_empties(root.name, labels, all_points, root, frame_start, collection)
-    for e in created:
-        e["locostyle_target"] = root.name
+    created = []
+    if drivers:
+        poles = pole_positions(positions, names)
+        labels = names + list(poles)
+        all_points = np.concatenate([positions, np.stack([poles[k] for k in poles], axis=1)], axis=1)
+        created = create_empties(root.name, labels, all_points, root, frame_start, collection)
+        for e in created:
+            e["locostyle_target"] = root.name
     if limb_mode == 'AUTO':
         limb_mode = 'IK' if is_rigid(positions, [int(p) for p in np.asarray(skeleton.parents)]) else 'TRACK'
     obj["locostyle_limb_mode"] = limb_mode
@@ -377,9 +381,10 @@ def finish_character(character: Character, names: Sequence[str], frame_start: in
         pb.rotation_mode = 'QUATERNION'
     bone_map = {n: n for n in names}
     limb_mode = obj.get("locostyle_limb_mode", 'IK')
-    add_constraints(obj, bone_map, empties, {k: empties[k] for k in LIMBS if k in empties}, limb_mode=limb_mode,
-                    exact_heads=limb_mode == 'TRACK')
-    if tune_poles and limb_mode == 'IK':
+    if empties:
+        add_constraints(obj, bone_map, empties, {k: empties[k] for k in LIMBS if k in empties}, limb_mode=limb_mode,
+                        exact_heads=limb_mode == 'TRACK')
+    if empties and tune_poles and limb_mode == 'IK':
         bpy.context.scene.frame_set(frame_start)
         choose_pole_angles(obj, bone_map, empties)
     if body:
@@ -399,19 +404,29 @@ def copy_pole_angles(source: bpy.types.Object, dest: bpy.types.Object) -> None:
 
 def remove_drivers(character: Character) -> None:
     """Delete the character's joint and pole empties and its LS constraints (after a bake)."""
-    obj = bpy.data.objects.get(character.armature)
-    if obj is not None:
-        for pb in obj.pose.bones:
-            for con in [c for c in pb.constraints if c.name.startswith("LS ")]:
-                pb.constraints.remove(con)
-    for name in character.targets:
-        empty = bpy.data.objects.get(name)
-        if empty is not None:
-            action = empty.animation_data.action if empty.animation_data else None
-            bpy.data.objects.remove(empty, do_unlink=True)
-            if action is not None and action.users == 0:
-                bpy.data.actions.remove(action)
-    character.targets = []
+    remove_drivers_of([character])
+
+
+def remove_drivers_of(characters: Sequence[Character]) -> None:
+    """``remove_drivers`` for many characters with one batch removal of the empties
+    and their actions (removing objects one by one is quadratic in the scene size)."""
+    doomed = []
+    for character in characters:
+        obj = bpy.data.objects.get(character.armature)
+        if obj is not None:
+            for pb in obj.pose.bones:
+                for con in [c for c in pb.constraints if c.name.startswith("LS ")]:
+                    pb.constraints.remove(con)
+        for name in character.targets:
+            empty = bpy.data.objects.get(name)
+            if empty is not None:
+                doomed.append(empty)
+                action = empty.animation_data.action if empty.animation_data else None
+                if action is not None and action.users == 1:
+                    doomed.append(action)
+        character.targets = []
+    if doomed:
+        bpy.data.batch_remove(doomed)
 
 
 def drive_armature(target: bpy.types.Object, bone_map: Mapping[str, str], positions_y_up: np.ndarray,
