@@ -156,6 +156,7 @@ class Library:
         if self._convae is None:
             from . import nn
             c = self.convae_config
+            _check_size("convae", 2 * c["channels"] * c["filters"] * c["kernel"], self.convae_params)
             m = nn.ConvAE(channels=c["channels"], filters=c["filters"], kernel=c["kernel"],
                           window=c["window"], dropout=c["dropout"], seed=0)
             _set_params(m, self.convae_params, "convae")
@@ -341,9 +342,18 @@ def vae_decoder_size(vae_config: dict) -> int:
     return int(sum(a * b + b for a, b in zip(sizes[:-1], sizes[1:])))
 
 
+def _check_size(what: str, at_least: int, params: Optional[np.ndarray]) -> None:
+    """Refuse sizes that need more parameters than the library holds before building the
+    model (a small crafted file must not make a Blender session allocate gigabytes)."""
+    if params is not None and at_least > np.asarray(params).size:
+        raise ModelError(f"{what}: the library's sizes need at least {at_least} parameters but it "
+                         f"holds {np.asarray(params).size} (the model is not built)")
+
+
 def make_vae(vae_config: dict, params: Optional[np.ndarray] = None, seed: int = 0):
     """A VAE of the library's sizes, with the given parameters when not None."""
     from . import nn
+    _check_size("vae", 2 * vae_config["input_dim"] * vae_config["hidden"][0], params)
     m = nn.VAE(input_dim=vae_config["input_dim"], hidden=tuple(vae_config["hidden"]),
                latent=vae_config["latent"], seed=seed)
     if params is not None:
