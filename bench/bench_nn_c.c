@@ -125,7 +125,7 @@ static double bench_convae(int b, int n, int epochs)
     return (double)b * sp.counted / (sp.t_last - sp.t_first);
 }
 
-static double bench_sample(int n, int reps)
+static double bench_sample(int n, int reps, int fused)
 {
     ls_vae_config vc;
     ls_vae_config_default(&vc);
@@ -140,8 +140,12 @@ static double bench_sample(int n, int reps)
     double best = 1e9;
     for (int r = 0; r < reps; r++) {
         double t0 = now();
-        die(ls_vae_sample(v, n, (uint64_t)r, y, threads(), &err), &err);
-        die(ls_convae_decode(a, y, n, x, threads(), &err), &err);
+        if (fused) {
+            die(ls_sample_motion(v, a, n, (uint64_t)r, x, threads(), &err), &err);
+        } else {
+            die(ls_vae_sample(v, n, (uint64_t)r, y, threads(), &err), &err);
+            die(ls_convae_decode(a, y, n, x, threads(), &err), &err);
+        }
         double dt = now() - t0;
         if (dt < best) best = dt;
     }
@@ -263,6 +267,9 @@ int main(int argc, char **argv)
                bs, s, s * 0.253);
     }
     if (all || !strcmp(what, "sample"))
-        printf("sample 1000 clips       %8.3f s\n", bench_sample(1000, 3));
+    {
+        printf("sample 1000 clips       %8.3f s (ls_vae_sample + ls_convae_decode)\n", bench_sample(1000, 3, 0));
+        printf("sample 1000 clips       %8.3f s (ls_sample_motion)\n", bench_sample(1000, 3, 1));
+    }
     return 0;
 }

@@ -137,6 +137,19 @@ int ls_vae_sample(const ls_vae *m, int n, uint64_t seed, float *x, int threads, 
 size_t ls_vae_num_params(const ls_vae *m);
 float *ls_vae_params(ls_vae *m);
 
+/* ---- motion straight from latents (VAE decoder + ConvAE decoder) ---------- */
+
+/* x[n, window, channels] = ls_convae_decode(ae, ls_vae_decode(vae, z)) for
+ * z[n, latent], equal up to float rounding.  The VAE's input_dim must be the
+ * ConvAE's (window/2) * filters.  For large n (from about 450 clips at the
+ * paper's sizes) the two linear stages, the VAE's output layer and the conv
+ * decoder, are first composed into one matrix, which halves the work. */
+int ls_decode_motion(const ls_vae *vae, const ls_convae *ae, const float *z, int n, float *x,
+                     int threads, ls_error *err);
+/* The same for n samples z ~ N(0, I) drawn exactly as ls_vae_sample(seed) does. */
+int ls_sample_motion(const ls_vae *vae, const ls_convae *ae, int n, uint64_t seed, float *x,
+                     int threads, ls_error *err);
+
 /* Normalised Gram of feature maps y[n, time, channels] averaged over the n maps:
  * gram[channels, channels] = mean_i (1/time) sum_t y_it y_it^T. */
 int ls_gram_mean(const float *y, int n, int time, int channels, float *gram, ls_error *err);

@@ -140,6 +140,14 @@ void ls_convae_free(ls_convae *m)
 const ls_convae_config *ls_convae_get_config(const ls_convae *m) { return m ? &m->cfg : NULL; }
 size_t ls_convae_num_params(const ls_convae *m) { return m ? m->n_params : 0; }
 float *ls_convae_params(ls_convae *m) { return m ? m->params : NULL; }
+const float *ls_convae_output_bias(const ls_convae *m) { return m->params + m->bd; }
+
+double ls_convae_decode_flops(const ls_convae *m)
+{
+    const ls_convae_config *c = &m->cfg;
+    return 2.0 * (c->window / 2) * (2 * poly_half(c->kernel) + 1) * c->filters * 2.0 * c->channels;
+}
+
 void ls_convae_set_holden_unpool(ls_convae *m, int on)
 {
     if (m) m->holden = on != 0;

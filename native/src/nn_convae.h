@@ -14,4 +14,10 @@ void ls_convae_set_holden_unpool(ls_convae *m, int on);
  * gradient w.r.t. all parameters (grads may be NULL).  NaN if out of memory. */
 double ls_convae_loss_grad(ls_convae *m, const float *x, int B, float *grads);
 
+/* The decoder's output bias [channels] (added to every frame). */
+const float *ls_convae_output_bias(const ls_convae *m);
+
+/* FLOPs of decoding one feature map (the polyphase decoder GEMM). */
+double ls_convae_decode_flops(const ls_convae *m);
+
 #endif

@@ -19,8 +19,10 @@
  *  - the style loss works from y T (one GEMM over the whole batch) and the
  *    small time x time matrices y y^T (ssyrk), see ls_gram_loss. */
 #include "ls_nn.h"
+#include "nn_convae.h"
 #include "nn_layers.h"
 #include "nn_train.h"
+#include "nn_vae.h"
 
 #include <cblas.h>
 #include <math.h>
@@ -212,6 +214,19 @@ static void encoder_forward(const ls_vae *m, const float *x, int rows, float **a
     }
     layer_forward(m, n, mu, x, rows);
     if (logvar) layer_forward(m, n + 1, logvar, x, rows);
+}
+
+/* Decoder hidden layers only: act[n-1] receives the last hidden layer. */
+static void decoder_hidden(const ls_vae *m, const float *z, int rows, float **act)
+{
+    int n = m->cfg.n_hidden;
+    const float *x = z;
+    for (int j = 0; j < n; j++) {
+        int li = n + 2 + j;
+        layer_forward(m, li, act[j], x, rows);
+        tanh_inplace(act[j], (size_t)rows * m->layer[li].out);
+        x = act[j];
+    }
 }
 
 /* ---- inference --------------------------------------------------------------- */
@@ -677,11 +692,6 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
 
 /* ---- internal entry for tests: loss and full gradient of one batch ---------- */
 
-/* Loss of the batch x[B, D] with fixed noise (eps [B+P, L] given) and its
- * gradient w.r.t. all parameters into grads (overwritten).  Used by the
- * gradient checks of test_models.c. */
-double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
-                        const ls_style_target *style, float *grads);
 double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
                         const ls_style_target *style, float *grads)
 {
@@ -706,4 +716,96 @@ double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
     }
     work_free(&w);
     return loss;
+}
+
+/* ---- motion straight from latents: VAE decoder + conv decoder ---------------- */
+
+/* Both the VAE's output layer (x' = W h + b) and the conv decoder (linear in
+ * its input, plus a bias per frame) are linear, so their composition is one
+ * matrix Mt [H, window*channels] (the conv decoding of the H columns of W,
+ * less the conv bias) plus one offset row (the decoding of b).  Building it
+ * costs H + 1 map decodings; each clip then costs 2 H window*channels FLOPs
+ * instead of 2 D H plus a map decoding: for the paper's sizes 4.1 instead of
+ * 34.3 MFLOP, so it pays from about 450 clips on. */
+int ls_motion_decode_path(const ls_vae *vae, const ls_convae *ae, const float *z, int n,
+                          uint64_t seed, float *x, int threads, int path, ls_error *err)
+{
+    const char *who = z ? "ls_decode_motion" : "ls_sample_motion";
+    if (!vae || !ae) return ls_error_set(err, LS_ERR_VALUE, "%s: NULL model", who);
+    int rc = check_io(vae, z ? (const void *)z : (const void *)x, x, n, threads, who, err);
+    if (rc) return rc;
+    const ls_convae_config *ac = ls_convae_get_config(ae);
+    int D = vae->cfg.input_dim, L = vae->cfg.latent, n_h = vae->cfg.n_hidden;
+    int H = vae->cfg.hidden[0], S = ac->window / 2;
+    size_t TC = (size_t)ac->window * ac->channels;
+    if ((long)S * ac->filters != D)
+        return ls_error_set(err, LS_ERR_VALUE,
+                            "%s: the VAE's input_dim %d must equal the ConvAE's feature map size "
+                            "(window/2) x filters = %d x %d",
+                            who, D, S, ac->filters);
+    if (n == 0) return LS_OK;
+    double dec = ls_convae_decode_flops(ae);
+    double direct = n * (2.0 * D * H + dec), composed = (H + 1) * dec + n * 2.0 * H * (double)TC;
+    int compose = path < 0 ? composed < direct : path;
+    int W = max_width(vae);
+    size_t act_size = (size_t)CHUNK * n_h * W;
+    float *buf = malloc(sizeof(float) * (act_size + (size_t)CHUNK * L +
+                                         (compose ? 0 : (size_t)CHUNK * D)));
+    float *mt = compose ? malloc(sizeof(float) * ((size_t)H + 1) * ((size_t)D > TC ? (size_t)D : TC)) : NULL;
+    float *maps = compose ? malloc(sizeof(float) * ((size_t)H + 1) * D) : NULL;
+    if (!buf || (compose && (!mt || !maps))) {
+        free(buf), free(mt), free(maps);
+        return ls_error_set(err, LS_ERR_NOMEM, "%s: out of memory", who);
+    }
+    ls_set_threads(threads);
+    float *act[LS_VAE_MAX_HIDDEN];
+    for (int i = 0; i < n_h; i++) act[i] = buf + (size_t)i * CHUNK * W;
+    float *zb = buf + act_size, *feat = zb + (size_t)CHUNK * L;
+    const vae_layer *lo = &vae->layer[2 * n_h + 2];
+    if (compose) {
+        const float *Wo = vae->params + lo->w, *bo = vae->params + lo->b;
+        for (int h = 0; h < H; h++)
+            for (int d = 0; d < D; d++) maps[(size_t)h * D + d] = Wo[(size_t)d * H + h];
+        memcpy(maps + (size_t)H * D, bo, sizeof(float) * D);
+        rc = ls_convae_decode(ae, maps, H + 1, mt, threads, err);
+        if (rc) goto done;
+        const float *bd = ls_convae_output_bias(ae);
+        for (int h = 0; h < H; h++)
+            for (size_t i = 0; i < TC; i++) mt[(size_t)h * TC + i] -= bd[i % ac->channels];
+    }
+    ls_rng r;
+    ls_rng_seed(&r, seed);
+    for (int r0 = 0; r0 < n; r0 += CHUNK) {
+        int rows = n - r0 < CHUNK ? n - r0 : CHUNK;
+        const float *zr = z ? z + (size_t)r0 * L : zb;
+        if (!z) ls_rng_normal_fill(&r, zb, (size_t)rows * L);
+        float *xr = x + (size_t)r0 * TC;
+        if (compose) {
+            decoder_hidden(vae, zr, rows, act);
+            const float *off = mt + (size_t)H * TC;
+            for (int i = 0; i < rows; i++) memcpy(xr + (size_t)i * TC, off, sizeof(float) * TC);
+            cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows, (int)TC, H, 1.0f,
+                        act[n_h - 1], H, mt, (int)TC, 1.0f, xr, (int)TC);
+        } else {
+            decoder_forward(vae, zr, rows, act, feat);
+            rc = ls_convae_decode(ae, feat, rows, xr, threads, err);
+            if (rc) goto done;
+        }
+    }
+done:
+    free(buf), free(mt), free(maps);
+    return rc;
+}
+
+int ls_decode_motion(const ls_vae *vae, const ls_convae *ae, const float *z, int n, float *x,
+                     int threads, ls_error *err)
+{
+    if (n > 0 && !z) return ls_error_set(err, LS_ERR_VALUE, "ls_decode_motion: z is NULL");
+    return ls_motion_decode_path(vae, ae, z, n, 0, x, threads, -1, err);
+}
+
+int ls_sample_motion(const ls_vae *vae, const ls_convae *ae, int n, uint64_t seed, float *x,
+                     int threads, ls_error *err)
+{
+    return ls_motion_decode_path(vae, ae, NULL, n, seed, x, threads, -1, err);
 }

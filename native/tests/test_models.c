@@ -7,12 +7,11 @@
 #include "ls_nn.h"
 #include "../src/nn_convae.h"
 #include "../src/nn_layers.h"
+#include "../src/nn_vae.h"
 
 #include <stdlib.h>
 #include <string.h>
 
-double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
-                        const ls_style_target *style, float *grads);
 
 static void fill_uniform(float *x, size_t n, ls_rng *r, float lo, float hi)
 {
@@ -507,6 +506,61 @@ static void test_convae_training(void)
     ls_convae_free(b);
 }
 
+static void test_motion_decode_paths_agree(void)
+{
+    ls_convae_config ac = tiny_convae_config();
+    ls_vae_config vc = tiny_vae_config();
+    vc.input_dim = (ac.window / 2) * ac.filters; /* 16 */
+    ls_convae *ae = NULL;
+    ls_vae *v = NULL;
+    ls_error err;
+    CHECK(ls_convae_create(&ae, &ac, 1, &err) == LS_OK);
+    CHECK(ls_vae_create(&v, &vc, 2, &err) == LS_OK);
+    if (!ae || !v) return;
+    /* non-zero biases everywhere */
+    ls_rng r;
+    ls_rng_seed(&r, 3);
+    float *vp = ls_vae_params(v), *ap = ls_convae_params(ae);
+    for (size_t i = 0; i < ls_vae_num_params(v); i++) vp[i] += 0.05f * ls_rng_normal(&r);
+    for (size_t i = 0; i < ls_convae_num_params(ae); i++) ap[i] += 0.05f * ls_rng_normal(&r);
+    int n = 300; /* more than one chunk of 256 */
+    size_t TC = (size_t)ac.window * ac.channels;
+    float *feat = malloc(sizeof(float) * n * vc.input_dim), *ref = malloc(sizeof(float) * n * TC),
+          *a = malloc(sizeof(float) * n * TC), *b = malloc(sizeof(float) * n * TC);
+    CHECK(ls_vae_sample(v, n, 7, feat, 1, &err) == LS_OK);
+    CHECK(ls_convae_decode(ae, feat, n, ref, 1, &err) == LS_OK);
+    CHECK(ls_motion_decode_path(v, ae, NULL, n, 7, a, 1, 0, &err) == LS_OK);
+    CHECK(ls_motion_decode_path(v, ae, NULL, n, 7, b, 1, 1, &err) == LS_OK);
+    CHECK(memcmp(a, ref, sizeof(float) * n * TC) == 0);
+    double md = 0;
+    for (size_t i = 0; i < n * TC; i++) md = fmax(md, fabs(b[i] - ref[i]));
+    CHECK(md < 1e-5);
+    CHECK(ls_sample_motion(v, ae, n, 7, a, 1, &err) == LS_OK);
+    for (size_t i = 0; i < n * TC; i++) md = fmax(md, fabs(a[i] - ref[i]));
+    CHECK(md < 1e-5);
+    /* given latents */
+    float z[5 * 3];
+    ls_rng_normal_fill(&r, z, 15);
+    CHECK(ls_vae_decode(v, z, 5, feat, 1, &err) == LS_OK);
+    CHECK(ls_convae_decode(ae, feat, 5, ref, 1, &err) == LS_OK);
+    CHECK(ls_decode_motion(v, ae, z, 5, a, 1, &err) == LS_OK);
+    CHECK(ls_motion_decode_path(v, ae, z, 5, 0, b, 1, 1, &err) == LS_OK);
+    for (size_t i = 0; i < 5 * TC; i++) {
+        CHECK_NEAR(a[i], ref[i], 1e-5);
+        CHECK_NEAR(b[i], ref[i], 1e-5);
+    }
+    /* mismatched sizes are reported */
+    ls_vae *w = NULL;
+    vc.input_dim = 12;
+    CHECK(ls_vae_create(&w, &vc, 2, &err) == LS_OK);
+    CHECK(ls_sample_motion(w, ae, 3, 1, a, 1, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "input_dim 12") != NULL);
+    ls_vae_free(w);
+    free(feat), free(ref), free(a), free(b);
+    ls_vae_free(v);
+    ls_convae_free(ae);
+}
+
 void tests_models(void)
 {
     ls_set_threads(1);
@@ -518,4 +572,5 @@ void tests_models(void)
     LS_TEST(test_convae_matches_plain_layers);
     LS_TEST(test_convae_loss_gradient);
     LS_TEST(test_convae_training);
+    LS_TEST(test_motion_decode_paths_agree);
 }
