@@ -42,6 +42,14 @@ def test_store_fuzz_regressions_raise_model_error(path):
             load(path)
 
 
+def test_a_name_the_reader_keeps_but_the_writer_refuses(tmp_path):
+    m = bvh.read(REGRESSIONS / "bvh_name_with_formfeed.bvh")
+    assert m.joint_names == ["Hips\x0c Left"]
+    with pytest.raises(ValueError, match="name of joint 0 .*control characters"):
+        bvh.write(tmp_path / "out.bvh", m)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_there_are_regression_inputs():
     assert _regression_files("bvh") or _regression_files("lss")
 
