@@ -87,3 +87,69 @@ def test_manifest_describes_an_extension():
 
     assert data["version"] == ".".join(str(v) for v in locostyle.bl_info["version"])
     assert tuple(int(x) for x in data["blender_version_min"].split(".")) >= (4, 2, 0)
+
+
+class _Recorder:
+    """A stand-in for UILayout that records what a panel draws and checks names."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def _sub(self, *args, **kwargs):
+        return _Recorder(self.log)
+
+    row = column = box = split = _sub
+
+    def prop(self, data, name, **kwargs):
+        assert name in data.bl_rna.properties, f"no property '{name}' on {data}"
+        self.log.append(("prop", name))
+
+    def prop_search(self, data, name, search_data, search_name, **kwargs):
+        assert name in data.bl_rna.properties
+        self.log.append(("prop_search", name))
+
+    def operator(self, idname, **kwargs):
+        category, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, category), name), idname
+        op = getattr(bpy.ops, category).__getattr__(name)
+        assert op.poll() in (True, False)
+        self.log.append(("operator", idname))
+
+        class Props:
+            def __setattr__(self, key, value):
+                assert key in op.get_rna_type().properties, f"{idname} has no property {key}"
+        return Props()
+
+    def template_list(self, list_type, list_id, data, prop, active_data, active_prop, **kwargs):
+        assert hasattr(bpy.types, list_type), list_type
+        assert prop in data.bl_rna.properties and active_prop in active_data.bl_rna.properties
+        self.log.append(("list", list_type))
+
+    def label(self, **kwargs):
+        self.log.append(("label", kwargs.get("text", "")))
+
+    def separator(self, **kwargs):
+        pass
+
+
+def test_panels_draw_real_properties_and_operators():
+    """Headless Blender draws no UI: draw each panel into a recording layout so every
+    property, operator and list it names is checked against the registered ones."""
+    blutil.enable_addon()
+    s = bpy.context.scene.locostyle
+    for layout_kind in ('LINE', 'CURVE', 'RANDOM'):
+        s.layout = layout_kind
+        s.job_running = layout_kind == 'CURVE'
+        s.library_info = "21 joints, 3 primitives"
+        for name in PANELS:
+            cls = getattr(bpy.types, name)
+            assert cls.bl_category == "LocoStyle" and cls.bl_space_type == 'VIEW_3D'
+            log = []
+
+            class Fake:
+                layout = _Recorder(log)
+            cls.draw(Fake(), bpy.context)
+            assert log, name
+    import locostyle
+
+    locostyle.unregister()
