@@ -506,6 +506,65 @@ static void test_convae_training(void)
     ls_convae_free(b);
 }
 
+/* VAE samples reproduce a toy Gaussian: x = m + A u, u ~ N(0, I_3), with
+ * variances (10-40) far above the unit noise of the 0.5 * squared-error
+ * likelihood (whose own variance, 1, the decoder's mean cannot carry).
+ * Stated tolerance: every mean within 0.5 (about 0.1 standard deviation) and
+ * every covariance entry within 8% of the largest variance (measured: within
+ * 1.3 of 25, i.e. 5%). */
+static void test_vae_samples_match_toy_gaussian(void)
+{
+    ls_vae_config c;
+    ls_vae_config_default(&c);
+    c.input_dim = 3;
+    c.n_hidden = 2;
+    c.hidden[0] = 32;
+    c.hidden[1] = 16;
+    c.latent = 3;
+    ls_vae *m = NULL;
+    ls_error err;
+    CHECK(ls_vae_create(&m, &c, 1, &err) == LS_OK);
+    if (!m) return;
+    const float A[9] = {5, 0, 0, 2, 3, 0, -1, 1, 4}, mean[3] = {3, -2, 1};
+    int n = 2000;
+    float *x = malloc(sizeof(float) * 3 * n);
+    ls_rng r;
+    ls_rng_seed(&r, 11);
+    for (int i = 0; i < n; i++) {
+        float u[3] = {ls_rng_normal(&r), ls_rng_normal(&r), ls_rng_normal(&r)};
+        for (int a = 0; a < 3; a++)
+            x[3 * i + a] = mean[a] + A[3 * a] * u[0] + A[3 * a + 1] * u[1] + A[3 * a + 2] * u[2];
+    }
+    ls_train_config tc;
+    ls_train_config_default(&tc);
+    tc.epochs = 60;
+    tc.batch_size = 64;
+    tc.learning_rate = 3e-3f;
+    CHECK(ls_vae_train(m, x, n, NULL, &tc, NULL, NULL, NULL, &err) == LS_OK);
+    int ns = 4000;
+    float *s = malloc(sizeof(float) * 3 * ns);
+    CHECK(ls_vae_sample(m, ns, 5, s, 1, &err) == LS_OK);
+    double mu[3] = {0}, cov[9] = {0}, ref[9];
+    for (int i = 0; i < ns; i++)
+        for (int a = 0; a < 3; a++) mu[a] += s[3 * i + a] / ns;
+    for (int i = 0; i < ns; i++)
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                cov[3 * a + b] += (s[3 * i + a] - mu[a]) * (s[3 * i + b] - mu[b]) / (ns - 1);
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) {
+            ref[3 * a + b] = 0;
+            for (int k = 0; k < 3; k++) ref[3 * a + b] += (double)A[3 * a + k] * A[3 * b + k];
+        }
+    for (int a = 0; a < 3; a++) CHECK_NEAR(mu[a], mean[a], 0.5);
+    double vmax = ref[0] > ref[4] ? ref[0] : ref[4];
+    if (ref[8] > vmax) vmax = ref[8];
+    for (int i = 0; i < 9; i++) CHECK_NEAR(cov[i], ref[i], 0.08 * vmax);
+    free(s);
+    free(x);
+    ls_vae_free(m);
+}
+
 static void test_motion_decode_paths_agree(void)
 {
     ls_convae_config ac = tiny_convae_config();
@@ -573,4 +632,5 @@ void tests_models(void)
     LS_TEST(test_convae_loss_gradient);
     LS_TEST(test_convae_training);
     LS_TEST(test_motion_decode_paths_agree);
+    LS_TEST(test_vae_samples_match_toy_gaussian);
 }
