@@ -178,8 +178,7 @@ def test_mixamo_named_armature_is_driven_and_baked():
     assert table == mapping
     table["Head"] = "mixamorig:Head"  # an edit in the panel
     local = crowd.face_forward(positions)
-    character = operators.apply_to_armature(target, table, local, NAMES, frame_start=1, bake=True,
-                                            remove_drivers=True)
+    operators.apply_to_armature(target, table, local, NAMES, frame_start=1, bake=True, remove_drivers=True)
     assert target.animation_data.action is not None
     assert not any(c.name.startswith("LS ") for pb in target.pose.bones for c in pb.constraints)
     expected = arm.to_z_up(local) + np.array(target.matrix_world.translation)

@@ -3,7 +3,6 @@
 Every operator has a complete ``execute()`` (headless Blender never calls
 ``invoke()``); training adds a worker thread and a modal timer when a UI exists.
 """
-from __future__ import annotations
 
 import os
 from pathlib import Path

@@ -1,7 +1,6 @@
 """Scene settings of the add-on (``scene.locostyle``): library, training, generation,
 crowd, bone map, bake and export.  Trained models are not stored here (they stay in
 the library file, outside Blender's undo); objects are referred to by pointers."""
-from __future__ import annotations
 
 import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, FloatVectorProperty,
