@@ -65,7 +65,8 @@ def parse_args(argv):
 def centre_path(length: float, n: int = 80) -> np.ndarray:
     """The crowd's path: ground points (x, z) in metres (Y-up core space), a gentle S."""
     z = np.linspace(0.0, length, n)
-    x = 1.4 * np.sin(2 * np.pi * z / length) * np.clip(z / 3.0, 0, 1)
+    ramp = np.clip(z / 3.0, 0.0, 1.0)
+    x = 1.0 * np.sin(2 * np.pi * z / length) * ramp * ramp * (3 - 2 * ramp)
     return np.stack([x, z], 1)
 
 
@@ -115,11 +116,14 @@ def add_camera(target, distance: float) -> bpy.types.Object:
     from mathutils import Vector
 
     cam_data = bpy.data.cameras.new("Camera")
-    cam_data.lens = 40
+    cam_data.lens = 35
+    cam_data.clip_end = 500.0
     cam = bpy.data.objects.new("Camera", cam_data)
     bpy.context.scene.collection.objects.link(cam)
-    tgt = Vector((float(target[0]), float(target[1]), 0.8))
-    cam.location = tgt + Vector((distance * 0.85, -distance * 0.45, distance * 0.45))
+    # beside the path (which runs along -Y in Blender), a little ahead, at eye level x 2
+    tgt = Vector((float(target[0]), float(target[1]), 0.9))
+    cam.location = Vector((float(target[0]), float(target[1]), 0.0)) + \
+        Vector((distance, -0.3 * distance, 0.3 * distance))
     cam.rotation_euler = (tgt - cam.location).to_track_quat('-Z', 'Y').to_euler()
     bpy.context.scene.camera = cam
     return cam
@@ -205,7 +209,7 @@ def build(args) -> dict:
     crowd.bake_characters(characters, 1, last, remove_drivers=True)
     log(f"baked in {time.perf_counter() - t:.1f} s")
 
-    add_ground(60.0, (float(path[:, 0].mean()), float(-path[:, 1].mean())))
+    add_ground(400.0, (float(path[:, 0].mean()), float(-path[:, 1].mean())))
     add_path_curve(path)
     return {"path": path, "frames": last, "meta": meta, "seconds": time.perf_counter() - t0,
             "frame_time": lib.frame_time, "rows": rows}
@@ -286,7 +290,7 @@ def main(argv) -> None:
     # the camera frames the crowd a few seconds in, when the styles have spread out
     preview_frame = min(info["frames"], max(1, int(round(6.0 / info["frame_time"]))))
     centre = crowd_centre(preview_frame)
-    add_camera(centre, 11.0)
+    add_camera(centre, 10.0)
     scene.frame_set(1)
     save_blend(out / "demo.blend")
     log(f"saved {out / 'demo.blend'}")

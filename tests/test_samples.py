@@ -218,3 +218,33 @@ def test_styles_differ_as_named():
     assert mean("tired", "speed") < 0.7 * mean("normal", "speed")
     assert mean("tired", "head") < mean("normal", "head") - 0.005
     assert mean("tired", "step") < mean("proud", "step") - 0.2
+
+
+def test_prepare_capture_restores_a_cmu_style_file(tmp_path):
+    """A sample disguised as a CMU conversion (CMU joint names, 0.45-inch units) comes
+    back from samples/prepare_capture.py with canonical names, centimetres and a
+    mocap-style file name that the training filters understand."""
+    spec = importlib.util.spec_from_file_location("locostyle_prepare_capture",
+                                                  ROOT / "samples" / "prepare_capture.py")
+    prep = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = prep
+    spec.loader.exec_module(prep)
+    src = bundled()[0]
+    m = bvh.read(str(src))
+    to_cmu = dict(prep.MAPS["cmu"])
+    unit = prep.UNITS["cmu"] * 100.0                  # centimetres per CMU unit
+    values = np.array(m.values, copy=True)
+    values[:, :3] /= unit                             # Hips position channels
+    cmu = bvh.Motion.from_arrays([to_cmu[n] for n in m.joint_names], m.parents,
+                                 np.asarray(m.offsets) / unit, m.channels, m.frame_time, values,
+                                 m.end_site_parents, np.asarray(m.end_site_offsets) / unit)
+    disguised = tmp_path / "16_15.bvh"
+    bvh.write(str(disguised), cmu, precision=6)
+    prep.main([str(disguised), "--source", "cmu", "--style", "normal", "--out",
+               str(tmp_path / "out")])
+    out = sorted((tmp_path / "out").glob("*.bvh"))
+    assert [p.name for p in out] == ["dataset-cmu_walk_normal_001.bvh"]
+    assert dataset.parse_name(out[0]) == {"content": "walk", "style": "normal", "id": "001"}
+    back = bvh.read(str(out[0]))
+    assert list(back.joint_names) == list(sk.CANONICAL_JOINTS)
+    assert np.abs(back.positions() - m.positions()).max() < 0.05     # centimetres
