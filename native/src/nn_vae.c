@@ -28,6 +28,9 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
 
 #define MAX_LAYERS (2 * LS_VAE_MAX_HIDDEN + 3)
 #define CHUNK 256 /* rows per forward chunk in encode/decode/sample */
@@ -539,26 +542,49 @@ static void backward_activations(ls_vae *m, vae_work *w, int B)
     }
 }
 
+/* max |x| over n values; NaN when any value is NaN. */
 static float max_abs(const float *x, size_t n)
 {
+    size_t i = 0;
     float mx = 0.0f;
-    for (size_t i = 0; i < n; i++) {
-        float a = fabsf(x[i]);
-        if (!(a <= mx)) mx = a; /* NaN propagates */
+    int nan = 0;
+#ifdef __SSE2__
+    const __m128 sign = _mm_set1_ps(-0.0f);
+    __m128 acc = _mm_setzero_ps(), bad = _mm_setzero_ps();
+    for (; i + 4 <= n; i += 4) {
+        __m128 v = _mm_loadu_ps(x + i);
+        acc = _mm_max_ps(acc, _mm_andnot_ps(sign, v));
+        bad = _mm_or_ps(bad, _mm_cmpunord_ps(v, v));
     }
-    return mx;
+    float a4[4];
+    _mm_storeu_ps(a4, acc);
+    for (int k = 0; k < 4; k++) mx = a4[k] > mx ? a4[k] : mx;
+    nan = _mm_movemask_ps(bad) != 0;
+#endif
+    for (; i < n; i++) {
+        float a = fabsf(x[i]);
+        if (a != a) nan = 1;
+        else if (a > mx) mx = a;
+    }
+    return nan ? NAN : mx;
 }
 
 /* True when every parameter gradient is certainly finite with a finite
- * square: |dW_ij| <= rows * max|dy| * max|x| <= 1e18 for every layer. */
-static int param_grads_safe(const ls_vae *m, const vae_work *w)
+ * square: |dW_ij| <= rows * max|dy| * max|x| <= 1e18 for every layer.
+ * x_max is max |x| of the training data (the first layer's input). */
+static int param_grads_safe(const ls_vae *m, const vae_work *w, float x_max)
 {
     for (int li = 0; li < m->n_layers; li++) {
         const float *dy, *x;
         int rows;
         layer_io(m, w, li, &dy, &x, &rows);
         double gy = max_abs(dy, (size_t)rows * m->layer[li].out);
-        double gx = max_abs(x, (size_t)rows * m->layer[li].in);
+        /* inputs of every layer but the first and the decoder's first are
+         * tanh outputs, bounded by 1 */
+        int n = m->cfg.n_hidden;
+        double gx = li == 0 ? x_max
+                    : li == n + 2 ? max_abs(x, (size_t)rows * m->layer[li].in)
+                                  : 1.0;
         if (!(rows * gy * (gx > 1.0 ? gx : 1.0) <= 1e18)) return 0;
     }
     return 1;
@@ -568,11 +594,11 @@ static int param_grads_safe(const ls_vae *m, const vae_work *w)
  * updated) when the gradient is not finite (or, without clipping, so large
  * that its square overflows). */
 static int batch_backward_update(ls_vae *m, vae_work *w, int B, const ls_adam *opt, long t,
-                                 float clip)
+                                 float clip, float x_max)
 {
     backward_activations(m, w, B);
     grad_sink sink;
-    sink.fused = !(clip > 0.0f) && param_grads_safe(m, w);
+    sink.fused = !(clip > 0.0f) && param_grads_safe(m, w, x_max);
     sink.step = ls_adam_coeffs(opt, t, 1.0f, 0.0f);
     for (int li = m->n_layers - 1; li >= 0; li--) {
         const float *dy, *x;
@@ -625,6 +651,7 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
     if (bad >= 0)
         return ls_error_set(err, LS_ERR_VALUE, "ls_vae_train: x[%ld, %ld] is not finite", bad / D,
                             bad % D);
+    float x_max = max_abs(x, (size_t)n * D);
     int B = tc->batch_size < n ? tc->batch_size : n;
     int P = style ? style->prior_samples : 0;
     if (history)
@@ -660,7 +687,7 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
             }
             w.B = bsz;
             w.R = bsz + P;
-            if (batch_backward_update(m, &w, bsz, &opt, t + 1, tc->grad_clip)) {
+            if (batch_backward_update(m, &w, bsz, &opt, t + 1, tc->grad_clip, x_max)) {
                 rc = ls_error_set(err, LS_ERR_NUMERIC,
                                   "ls_vae_train: epoch %d step %d: the gradient is not finite "
                                   "(loss %g); the weights of the last good step are kept",
