@@ -112,36 +112,47 @@ def import_armature(motion, name: str | None = None, scale: float = 1.0, y_up: b
 
     rb = arm.rest_matrices(obj)[:, :3, :3]
     rb = rb / np.linalg.norm(rb[:, :, :1], axis=1, keepdims=True)
-    rot, trans, has_pos = local_transforms(motion)
-    # basis rotation  L R L^T with L = Rb^T C (as quaternions: qL qR qL*);
-    # basis location  L s (t - offset)
+    # basis rotation  L R L^T with L = Rb^T C: as quaternions qL qR qL*, which keeps w
+    # and rotates the vector part by L; basis location  L s (t - offset)
     left = np.swapaxes(rb, 1, 2) @ conv  # (J,3,3)
-    # conjugating by qL keeps w and rotates the vector part by L
-    basis = np.empty_like(rot)
-    basis[..., 0] = rot[..., 0]
-    basis[..., 1:] = np.einsum("jab,fjb->fja", left, rot[..., 1:])
-    moving = np.flatnonzero(has_pos)
-    loc = np.einsum("jab,fjb->fja", left[moving], (trans[:, moving] - offsets[moving][None]) * scale)
-
     size = arm.skeleton_size(heads)
     action = keys.new_action(obj, name)
     euler = rotation_mode != 'QUATERNION'
-    if euler:
-        angles = quaternions_to_euler_xyz(basis)
-    else:
-        angles = keys.continuous_quaternions(basis)
-    loc_curves, rot_curves = [], []
-    for j, pb in enumerate(obj.pose.bones):
+    values = np.asarray(motion.values)
+    loc_tol = 1e-6 * size
+    col = 0
+    for j, (pb, chans) in enumerate(zip(obj.pose.bones, motion.channels)):
         pb.rotation_mode = 'XYZ' if euler else 'QUATERNION'
         path = pb.path_from_id()
-        if has_pos[j]:
-            k = int(np.searchsorted(moving, j))
-            loc_curves += [(path + ".location", i, pb.name, loc[:, k, i]) for i in range(3)]
-        prop = ".rotation_euler" if euler else ".rotation_quaternion"
-        rot_curves += [(path + prop, i, pb.name, angles[:, j, i]) for i in range(angles.shape[-1])]
-    # near-constant curves (within 1e-6 of the skeleton size, 1e-7 rad) get a single key
-    keys.write_curves(action, loc_curves, frame_start, 1e-6 * size)
-    keys.write_curves(action, rot_curves, frame_start, 1e-7)
+        axes, rot_cols, pos = "", [], {}
+        for ch in chans:
+            if ch in ROTATION_CHANNELS:
+                axes += ROTATION_CHANNELS[ch]
+                rot_cols.append(col)
+            elif ch in POSITION_CHANNELS:
+                pos[POSITION_CHANNELS[ch]] = col
+            col += 1
+        if pos:
+            # position channels replace the OFFSET; skip the math when they restate it
+            delta = np.zeros((len(values), 3))
+            for axis, c in pos.items():
+                delta[:, axis] = values[:, c] - offsets[j, axis]
+            if float(np.abs(delta).max()) * scale > loc_tol:
+                loc = (delta * scale) @ left[j].T
+                keys.write_curves(action, [(path + ".location", i, pb.name, loc[:, i]) for i in range(3)],
+                                  frame_start, loc_tol)
+        if axes:
+            q = compose_axis_rotations(axes, values[:, rot_cols])
+            q[:, 1:] = q[:, 1:] @ left[j].T
+            if euler:
+                angles = quaternions_to_euler_xyz(q)
+                prop = ".rotation_euler"
+            else:
+                angles = keys.continuous_quaternions(q)
+                prop = ".rotation_quaternion"
+            # near-constant curves (within 1e-7 rad) get a single key
+            keys.write_curves(action, [(path + prop, i, pb.name, angles[:, i]) for i in range(angles.shape[1])],
+                              frame_start, 1e-7)
     obj["locostyle_source"] = str(getattr(motion, "path", "") or "")
     obj["locostyle_scale"] = float(scale)
     if set_scene:
