@@ -17,6 +17,14 @@ def test_batch_builds_saves_and_renders():
                        "--engine", "WORKBENCH", "--frames", "5-6", "--resolution", "160", "90"]) == 0
     assert out.is_file() and sorted(os.listdir(frames)) == ["frame_0005.png", "frame_0006.png"]
     assert all((frames / f).stat().st_size > 1000 for f in os.listdir(frames))
+    # a bad library is reported and ends the run with a non-zero status
+    try:
+        batch.main(["blender", "--", "--library", str(folder / "missing.lsl"), "--out", str(folder / "x.blend")])
+    except SystemExit as exc:
+        assert exc.code == 1
+    else:
+        raise AssertionError("batch.main accepted a missing library")
+    assert not (folder / "x.blend").exists()
     bpy.ops.wm.open_mainfile(filepath=str(out))
     rigs = [o for o in bpy.data.objects if o.type == 'ARMATURE']
     assert len(rigs) == 3 and all(r.animation_data and r.animation_data.action for r in rigs)

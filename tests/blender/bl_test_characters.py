@@ -210,3 +210,9 @@ def test_export_bvh_reads_back():
     want = crowd.face_forward(positions)
     err = np.linalg.norm(got - want, axis=2)
     assert err.mean() < 0.01 and err.max() < 0.05, (err.mean(), err.max())
+    # FBX through Blender's exporter: armature with its baked animation
+    obj.select_set(True)
+    fbx = path.with_suffix(".fbx")
+    assert bpy.ops.locostyle.export_fbx(filepath=str(fbx)) == {'FINISHED'}
+    assert fbx.is_file() and fbx.stat().st_size > 10000
+    assert b"AnimationCurve" in fbx.read_bytes()

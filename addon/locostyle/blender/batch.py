@@ -167,11 +167,23 @@ def main(argv: Sequence[str] | None = None) -> int:
             last[0] = fraction
             log(f"{stage} ({fraction * 100:.0f}%)")
 
-    rigs = lsb.generate(library=library, style=args.style, count=args.count, layout=args.layout, seed=args.seed,
+    try:
+        rigs = _generate(lsb, library, args, progress)
+    except (OSError, ValueError) as exc:  # BVHError and ModelError are ValueErrors
+        log(f"error: {exc}")
+        raise SystemExit(1) from None
+    return _finish(rigs, library, args, t0)
+
+
+def _generate(lsb, library, args, progress):
+    return lsb.generate(library=library, style=args.style, count=args.count, layout=args.layout, seed=args.seed,
                         steps=args.steps, duration=args.duration, spacing=args.spacing, area=tuple(args.area),
                         curve=args.curve, time_offset=args.time_offset, variation=args.variation,
                         body=not args.no_body, bake=True, remove_drivers=not args.keep_rig,
                         action=args.action, progress=progress)
+
+
+def _finish(rigs, library, args, t0) -> int:
     scene = bpy.context.scene
     scene.locostyle.library_path = library
     log(f"{len(rigs)} characters, frames {scene.frame_start}-{scene.frame_end}, "
