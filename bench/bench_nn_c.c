@@ -9,6 +9,11 @@
  *   /tmp/bench_nn_c unpool FILE N  Holden un-pooling vs nearest-neighbour repeat:
  *                                  FILE holds N windows of 60 x 66 float32 (raw);
  *                                  trains both, prints held-out error and speed
+ *   /tmp/bench_nn_c warmstart NEUTRAL N STYLE M [EPOCHS]
+ *                                  CVAE from a trained neutral VAE vs from scratch:
+ *                                  ConvAE on both sets, neutral VAE, then the style
+ *                                  loss per epoch of both CVAEs and the Gram distance
+ *                                  of their samples to the target
  * Paper sizes, synthetic data, 1 thread (THREADS=n to change). */
 #include "ls_nn.h"
 #include "nn_convae.h"
@@ -234,6 +239,110 @@ static void bench_unpool(const char *path, int n, int epochs)
     free(x), free(xs), free(idx);
 }
 
+static float *read_windows(const char *path, int n)
+{
+    FILE *f = fopen(path, "rb");
+    size_t per = 60 * 66;
+    float *x = malloc(sizeof(float) * per * n);
+    if (!f || fread(x, sizeof(float) * per, (size_t)n, f) != (size_t)n) {
+        fprintf(stderr, "%s: cannot read %d windows\n", path, n);
+        exit(1);
+    }
+    fclose(f);
+    return x;
+}
+
+static double gram_distance(const ls_vae *v, const float *target, int n)
+{
+    ls_error err;
+    float *s = malloc(sizeof(float) * (size_t)n * 7680), *g = malloc(sizeof(float) * 256 * 256);
+    die(ls_vae_sample(v, n, 99, s, threads(), &err), &err);
+    die(ls_gram_mean(s, n, 30, 256, g, &err), &err);
+    double d = 0, t2 = 0;
+    for (int i = 0; i < 256 * 256; i++) {
+        d += (g[i] - target[i]) * (double)(g[i] - target[i]);
+        t2 += (double)target[i] * target[i];
+    }
+    free(s), free(g);
+    return sqrt(d / t2);
+}
+
+static void bench_warmstart(const char *pn, int nn, const char *ps, int ns, int epochs)
+{
+    float *xn = read_windows(pn, nn), *xs = read_windows(ps, ns);
+    size_t per = 60 * 66;
+    float *all = malloc(sizeof(float) * per * (nn + ns));
+    memcpy(all, xn, sizeof(float) * per * nn);
+    memcpy(all + per * nn, xs, sizeof(float) * per * ns);
+    ls_error err;
+    ls_convae_config cc;
+    ls_convae_config_default(&cc);
+    ls_convae *ae;
+    die(ls_convae_create(&ae, &cc, 1, &err), &err);
+    ls_train_config tc;
+    ls_train_config_default(&tc);
+    tc.batch_size = 64;
+    tc.epochs = 25;
+    tc.threads = threads();
+    die(ls_convae_train(ae, all, nn + ns, &tc, NULL, NULL, NULL, &err), &err);
+    float *yn = malloc(sizeof(float) * 7680 * nn), *ys = malloc(sizeof(float) * 7680 * ns);
+    die(ls_convae_encode(ae, xn, nn, yn, threads(), &err), &err);
+    die(ls_convae_encode(ae, xs, ns, ys, threads(), &err), &err);
+    float *target = malloc(sizeof(float) * 256 * 256), *gn = malloc(sizeof(float) * 256 * 256);
+    die(ls_gram_mean(ys, ns, 30, 256, target, &err), &err);
+    die(ls_gram_mean(yn, nn, 30, 256, gn, &err), &err);
+    double dn = 0, t2 = 0;
+    for (int i = 0; i < 256 * 256; i++) {
+        dn += (gn[i] - target[i]) * (double)(gn[i] - target[i]);
+        t2 += (double)target[i] * target[i];
+    }
+    printf("data: neutral %d windows, style %d; relative Gram distance neutral data -> style %.3f\n",
+           nn, ns, sqrt(dn / t2));
+    ls_vae_config vc;
+    ls_vae_config_default(&vc);
+    ls_vae *neutral, *warm, *scratch;
+    die(ls_vae_create(&neutral, &vc, 1, &err), &err);
+    die(ls_vae_create(&warm, &vc, 1, &err), &err);
+    die(ls_vae_create(&scratch, &vc, 2, &err), &err);
+    tc.batch_size = 32;
+    tc.learning_rate = 1e-4f;
+    tc.epochs = 3 * epochs;
+    die(ls_vae_train(neutral, yn, nn, NULL, &tc, NULL, NULL, NULL, &err), &err);
+    printf("neutral VAE (%d epochs): samples' relative Gram distance to style %.3f\n", tc.epochs,
+           gram_distance(neutral, target, 500));
+    ls_style_target st = {target, 30, 256, 200.0f, 0};
+    const char *as = getenv("ALPHA");
+    if (as) st.alpha = (float)atof(as);
+    die(ls_vae_copy_params(warm, neutral, &err), &err);
+    tc.epochs = epochs;
+    float *hw = malloc(sizeof(float) * 4 * epochs), *hs = malloc(sizeof(float) * 4 * epochs);
+    die(ls_vae_train(warm, yn, nn, &st, &tc, NULL, NULL, hw, &err), &err);
+    die(ls_vae_train(scratch, yn, nn, &st, &tc, NULL, NULL, hs, &err), &err);
+    printf("alpha %g; epoch: warm {total, rec, kl, style} | scratch {total, rec, kl, style}\n",
+           (double)st.alpha);
+    for (int e = 0; e < epochs; e++)
+        if (e < 5 || e % 5 == 4 || e == epochs - 1)
+            printf("  %3d  %9.1f %9.1f %7.1f %9.2f | %9.1f %9.1f %7.1f %9.2f\n", e + 1, hw[4 * e],
+                   hw[4 * e + 1], hw[4 * e + 2], hw[4 * e + 3], hs[4 * e], hs[4 * e + 1],
+                   hs[4 * e + 2], hs[4 * e + 3]);
+    /* epochs until the scratch model reaches the warm model's style after k epochs */
+    for (int k = 1; k <= epochs; k *= 2) {
+        int e2 = -1;
+        for (int e = 0; e < epochs; e++)
+            if (hs[4 * e] <= hw[4 * (k - 1)]) {
+                e2 = e + 1;
+                break;
+            }
+        printf("  warm total loss after %d epochs reached by scratch after: %s%d epochs\n", k,
+               e2 < 0 ? "> " : "", e2 < 0 ? epochs : e2);
+    }
+    printf("samples' relative Gram distance to style: warm %.3f, scratch %.3f\n",
+           gram_distance(warm, target, 500), gram_distance(scratch, target, 500));
+    free(xn), free(xs), free(all), free(yn), free(ys), free(target), free(gn), free(hw), free(hs);
+    ls_convae_free(ae);
+    ls_vae_free(neutral), ls_vae_free(warm), ls_vae_free(scratch);
+}
+
 int main(int argc, char **argv)
 {
     const char *what = argc > 1 ? argv[1] : "all";
@@ -242,6 +351,11 @@ int main(int argc, char **argv)
     if (!strcmp(what, "unpool")) {
         if (argc < 4) return fprintf(stderr, "usage: unpool FILE N [EPOCHS]\n"), 2;
         bench_unpool(argv[2], atoi(argv[3]), argc > 4 ? atoi(argv[4]) : 20);
+        return 0;
+    }
+    if (!strcmp(what, "warmstart")) {
+        if (argc < 6) return fprintf(stderr, "usage: warmstart NEUTRAL N STYLE M [EPOCHS]\n"), 2;
+        bench_warmstart(argv[2], atoi(argv[3]), argv[4], atoi(argv[5]), argc > 6 ? atoi(argv[6]) : 30);
         return 0;
     }
     int all = !strcmp(what, "all");

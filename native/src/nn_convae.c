@@ -237,7 +237,7 @@ int ls_convae_encode(const ls_convae *m, const float *x, int n, float *y, int th
                      ls_error *err)
 {
     int rc = check_io(m, x, y, n, threads, "ls_convae_encode", err);
-    if (rc) return rc;
+    if (rc || n == 0) return rc;
     const ls_convae_config *c = &m->cfg;
     size_t T = c->window, C = c->channels, F = c->filters, K = c->kernel, S = T / 2;
     int B = n < ENC_CHUNK ? n : ENC_CHUNK;
@@ -261,7 +261,7 @@ int ls_convae_decode(const ls_convae *m, const float *y, int n, float *x, int th
                      ls_error *err)
 {
     int rc = check_io(m, y, x, n, threads, "ls_convae_decode", err);
-    if (rc) return rc;
+    if (rc || n == 0) return rc;
     const ls_convae_config *c = &m->cfg;
     int T = c->window, C = c->channels, F = c->filters, K = c->kernel, S = T / 2;
     int NJ = 2 * poly_half(K) + 1;

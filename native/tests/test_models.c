@@ -496,6 +496,11 @@ static void test_convae_training(void)
     bad = c;
     bad.window = 7;
     CHECK(ls_convae_create(&z, &bad, 1, &err) == LS_ERR_VALUE);
+    CHECK(ls_convae_encode(a, NULL, 0, NULL, 1, &err) == LS_OK);
+    CHECK(ls_convae_decode(a, NULL, 0, NULL, 1, &err) == LS_OK);
+    CHECK(ls_convae_encode(a, x, 2, NULL, 1, &err) == LS_ERR_VALUE);
+    CHECK(ls_convae_decode(a, x, 1, x, 0, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "threads") != NULL);
     x[5] = INFINITY;
     tc.learning_rate = 1e-3f;
     CHECK(ls_convae_train(b, x, n, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
