@@ -100,12 +100,10 @@ def bench_sample(n: int, repeats: int) -> tuple:
     """Seconds to sample n clips (VAE prior -> VAE decoder -> conv decoder), best of repeats."""
     v = nn.VAE(INPUT_DIM, HIDDEN, LATENT, seed=0)
     m = nn.ConvAE(CHANNELS, FILTERS, KERNEL, WINDOW, 0.25, seed=0)
-    feat = np.empty((n, INPUT_DIM), np.float32)
     out = np.empty((n, WINDOW, CHANNELS), np.float32)
 
-    def run():
-        v.sample(n, seed=1, out=feat)
-        m.decode(feat.reshape(n, TIME, FILTERS), out=out)
+    def run():  # the same result as m.decode(v.sample(n)), in one native call
+        nn.sample_motion(v, m, n, seed=1, out=out)
 
     run()
     best = (float("inf"), float("inf"))

@@ -612,11 +612,104 @@ static PyObject *py_gram_mean(PyObject *module, PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* A VAE handle and a ConvAE handle for the motion calls, both ready; marks them busy. */
+static int motion_pair(PyObject *module, PyObject *vo, PyObject *ao, nn_handle **v, nn_handle **a)
+{
+    PyObject *tp = PyObject_GetAttrString(module, "NNModel");
+    if (!tp) return -1;
+    int ok = Py_TYPE(vo) == (PyTypeObject *)tp && Py_TYPE(ao) == (PyTypeObject *)tp;
+    Py_DECREF(tp);
+    if (!ok) {
+        PyErr_SetString(PyExc_TypeError, "need a VAE handle and a ConvAE handle");
+        return -1;
+    }
+    *v = (nn_handle *)vo;
+    *a = (nn_handle *)ao;
+    if (want_kind(*v, KIND_VAE) < 0 || want_kind(*a, KIND_CONVAE) < 0) return -1;
+    const ls_vae_config *vc = ls_vae_get_config((ls_vae *)(*v)->model);
+    const ls_convae_config *ac = ls_convae_get_config((ls_convae *)(*a)->model);
+    if (!vc || !ac) {
+        PyErr_SetString(PyExc_ValueError, "model config not available");
+        return -1;
+    }
+    if (vc->input_dim != (ac->window / 2) * ac->filters) {
+        PyErr_Format(PyExc_ValueError, "the VAE's input_dim %d is not the ConvAE's (window/2) x filters = %d",
+                     vc->input_dim, (ac->window / 2) * ac->filters);
+        return -1;
+    }
+    return 0;
+}
+
+/* sample_motion(vae, convae, n, seed, out, threads) */
+static PyObject *py_sample_motion(PyObject *module, PyObject *args)
+{
+    PyObject *vo, *ao, *oo;
+    int n, threads;
+    unsigned long long seed;
+    if (!PyArg_ParseTuple(args, "OOiKOi", &vo, &ao, &n, &seed, &oo, &threads)) return NULL;
+    nn_handle *v, *a;
+    if (motion_pair(module, vo, ao, &v, &a) < 0) return NULL;
+    if (n < 0) return PyErr_Format(PyExc_ValueError, "n must be >= 0, got %d", n);
+    const ls_convae_config *ac = ls_convae_get_config((ls_convae *)a->model);
+    Py_buffer ov;
+    if (get_floats(oo, &ov, (Py_ssize_t)n * ac->window * ac->channels, 1, "out") < 0) return NULL;
+    ls_error err;
+    ls_error_clear(&err);
+    int rc = LS_OK;
+    if (n > 0) {
+        v->busy = a->busy = 1;
+        Py_BEGIN_ALLOW_THREADS
+        rc = ls_sample_motion((ls_vae *)v->model, (ls_convae *)a->model, n, (uint64_t)seed, (float *)ov.buf,
+                              threads, &err);
+        Py_END_ALLOW_THREADS
+        v->busy = a->busy = 0;
+    }
+    PyBuffer_Release(&ov);
+    if (rc) return ls_bind_raise(module, &err);
+    Py_RETURN_NONE;
+}
+
+/* decode_motion(vae, convae, z, n, out, threads) */
+static PyObject *py_decode_motion(PyObject *module, PyObject *args)
+{
+    PyObject *vo, *ao, *zo, *oo;
+    int n, threads;
+    if (!PyArg_ParseTuple(args, "OOOiOi", &vo, &ao, &zo, &n, &oo, &threads)) return NULL;
+    nn_handle *v, *a;
+    if (motion_pair(module, vo, ao, &v, &a) < 0) return NULL;
+    if (n < 0) return PyErr_Format(PyExc_ValueError, "n must be >= 0, got %d", n);
+    const ls_convae_config *ac = ls_convae_get_config((ls_convae *)a->model);
+    const ls_vae_config *vc = ls_vae_get_config((ls_vae *)v->model);
+    Py_buffer zv, ov;
+    if (get_floats(zo, &zv, (Py_ssize_t)n * vc->latent, 0, "z") < 0) return NULL;
+    if (get_floats(oo, &ov, (Py_ssize_t)n * ac->window * ac->channels, 1, "out") < 0) {
+        PyBuffer_Release(&zv);
+        return NULL;
+    }
+    ls_error err;
+    ls_error_clear(&err);
+    int rc = LS_OK;
+    if (n > 0) {
+        v->busy = a->busy = 1;
+        Py_BEGIN_ALLOW_THREADS
+        rc = ls_decode_motion((ls_vae *)v->model, (ls_convae *)a->model, (const float *)zv.buf, n,
+                              (float *)ov.buf, threads, &err);
+        Py_END_ALLOW_THREADS
+        v->busy = a->busy = 0;
+    }
+    PyBuffer_Release(&zv);
+    PyBuffer_Release(&ov);
+    if (rc) return ls_bind_raise(module, &err);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef nn_methods[] = {
     {"convae_new", py_convae_new, METH_VARARGS,
      "convae_new(channels, filters, kernel, window, dropout, seed) -> NNModel"},
     {"vae_new", py_vae_new, METH_VARARGS, "vae_new(input_dim, hidden, latent, seed) -> NNModel"},
     {"gram_mean", py_gram_mean, METH_VARARGS, "gram_mean(y, n, time, channels, out)"},
+    {"sample_motion", py_sample_motion, METH_VARARGS, "sample_motion(vae, convae, n, seed, out, threads)"},
+    {"decode_motion", py_decode_motion, METH_VARARGS, "decode_motion(vae, convae, z, n, out, threads)"},
     {NULL, NULL, 0, NULL},
 };
 

@@ -297,3 +297,19 @@ def test_two_threads_repeat_exactly_and_match_one_thread_closely():
     np.testing.assert_allclose(params[0], params[2], atol=1e-3)
     with pytest.raises(ValueError, match="threads"):
         nn.VAE(input_dim=4, hidden=(4,), latent=2).sample(2, threads=0)
+
+
+def test_sample_and_decode_motion_match_the_two_step_path():
+    require_convae()
+    ae = nn.ConvAE(channels=3, filters=4, kernel=3, window=8, seed=1)
+    v = nn.VAE(input_dim=16, hidden=(8,), latent=2, seed=2)
+    for n in (3, 600):  # small n: two stages; large n: the composed path
+        x = nn.sample_motion(v, ae, n, seed=5)
+        ref = ae.decode(v.sample(n, seed=5).reshape(n, 4, 4))
+        assert x.shape == (n, 8, 3)
+        np.testing.assert_allclose(x, ref, rtol=1e-4, atol=1e-5)
+    z = np.random.default_rng(0).normal(size=(5, 2)).astype(np.float32)
+    np.testing.assert_allclose(nn.decode_motion(v, ae, z), ae.decode(v.decode(z).reshape(5, 4, 4)),
+                               rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="input_dim"):
+        nn.sample_motion(nn.VAE(input_dim=15, hidden=(8,), latent=2), ae, 2)

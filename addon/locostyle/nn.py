@@ -27,7 +27,8 @@ from ._native import Cancelled
 
 ProgressFn = Callable[[int, int, int, Tuple[float, ...]], bool]
 
-__all__ = ["ConvAE", "VAE", "StyleTarget", "gram_mean", "Cancelled", "VAE_LOSS_NAMES"]
+__all__ = ["ConvAE", "VAE", "StyleTarget", "gram_mean", "sample_motion", "decode_motion", "Cancelled",
+           "VAE_LOSS_NAMES"]
 
 #: Columns of a VAE training history (one row per epoch).
 VAE_LOSS_NAMES = ("total", "reconstruction", "kl", "style")
@@ -348,3 +349,37 @@ def gram_mean(y) -> np.ndarray:
     out = np.empty((c, c), np.float32)
     _native.gram_mean(arr, n, t, c, out)
     return out
+
+
+def _motion_pair(vae: "VAE", convae: ConvAE) -> Tuple[int, int]:
+    if not isinstance(vae, VAE) or not isinstance(convae, ConvAE):
+        raise ValueError("need a VAE and a ConvAE")
+    c = convae.config
+    if vae.input_dim != (c["window"] // 2) * c["filters"]:
+        raise ValueError(f"the VAE's input_dim {vae.input_dim} is not the ConvAE's (window/2) x filters "
+                         f"= {(c['window'] // 2) * c['filters']}")
+    return c["window"], c["channels"]
+
+
+def sample_motion(vae: "VAE", convae: ConvAE, n: int, seed: int = 0, out: Optional[np.ndarray] = None,
+                  threads: int = 1) -> np.ndarray:
+    """``n`` motion windows ``(n, window, channels)`` sampled from the VAE's prior and
+    decoded by the VAE and ConvAE decoders in one native call (equal, up to float
+    rounding, to ``convae.decode(vae.sample(n, seed))``; for large n the two linear
+    stages are composed, which halves the work)."""
+    window, channels = _motion_pair(vae, convae)
+    n = _check_int("n", n, 0)
+    x = _out("out", out, (n, window, channels))
+    _native.sample_motion(vae._h, convae._h, n, int(seed) & (2**64 - 1), x, _check_int("threads", threads))
+    return x
+
+
+def decode_motion(vae: "VAE", convae: ConvAE, z, out: Optional[np.ndarray] = None,
+                  threads: int = 1) -> np.ndarray:
+    """Motion windows ``(n, window, channels)`` for latents ``z (n, latent)``:
+    ``convae.decode(vae.decode(z))`` in one native call."""
+    window, channels = _motion_pair(vae, convae)
+    za = _floats("z", z, (1, 2), (vae.latent,))
+    x = _out("out", out, (za.shape[0], window, channels))
+    _native.decode_motion(vae._h, convae._h, za, za.shape[0], x, _check_int("threads", threads))
+    return x
