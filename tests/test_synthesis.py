@@ -52,7 +52,7 @@ def test_style_changes_the_samples(lib):
 
 
 def test_path_candidates_follow_the_path_better(lib):
-    path = np.array([[0.0, 0.0], [0.0, 3.0], [2.5, 5.5]])
+    path = np.array([[0.0, 0.0], [0.0, 2.0], [0.6, 4.5]])   # the synthetic walks barely turn
     one = [synthesis.generate_motion(lib, steps=1, seed=s, path=path, candidates=1).path_error
            for s in range(3)]
     many = [synthesis.generate_motion(lib, steps=1, seed=s, path=path, candidates=64).path_error
@@ -93,7 +93,13 @@ def test_integrate_root_matches_features_to_positions(lib):
     res[:, 2] = 0.0
     pos = synthesis.features.features_to_positions(res, d / (n - 1), (1.0, 2.0), 0.5)
     _, end, _ = stitching.integrate_root(res[None], np.array([d]), (1.0, 2.0), 0.5)
-    np.testing.assert_allclose(end[0], pos[-1, 0, [0, 2]], atol=1e-4)
+    np.testing.assert_allclose(end[0], pos[-1, 0, [0, 2]], atol=2e-5)
+    # with strong turning too (the midpoint rule matters there)
+    res[:, 65] = 2.0
+    pos = synthesis.features.features_to_positions(res, d / (n - 1), (1.0, 2.0), 0.5)
+    _, end, head = stitching.integrate_root(res[None], np.array([d]), (1.0, 2.0), 0.5)
+    np.testing.assert_allclose(end[0], pos[-1, 0, [0, 2]], atol=2e-5)
+    assert head[0] == pytest.approx(0.5 + 2.0 * d, abs=1e-5)
 
 
 def test_foot_cleanup_reduces_sliding(lib):

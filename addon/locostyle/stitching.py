@@ -59,7 +59,8 @@ def integrate_root(clips: np.ndarray, durations: np.ndarray, position: Sequence[
     w = c[:, :-1, TURN_VELOCITY] * dt
     h = np.concatenate([np.full((K, 1), heading), heading + np.cumsum(w, axis=1)], axis=1)
     vx, vz = c[:, :-1, VELOCITY_X], c[:, :-1, VELOCITY_Z]
-    cs, sn = np.cos(h[:, :-1]), np.sin(h[:, :-1])
+    hm = h[:, :-1] + 0.5 * w            # midpoint heading, as features_to_positions
+    cs, sn = np.cos(hm), np.sin(hm)
     dx = (vx * cs + vz * sn) * dt
     dz = (-vx * sn + vz * cs) * dt
     traj = np.zeros((K, T, 2))

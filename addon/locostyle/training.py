@@ -256,7 +256,9 @@ def primitive_clips(m: LoadedMotion, window: int) -> List[Tuple[str, np.ndarray,
         if start < 0 or end >= m.features.shape[0] or end <= start:
             continue
         duration = (end - start) * m.frame_time
-        out.append((p.name, resample(m.features[start:end + 1], window), duration))
+        # resample_clip keeps the clip's root path exactly (windows.resample drifts by mm)
+        out.append((p.name, windows.resample_clip(m.features[start:end + 1], window,
+                                                  m.frame_time), duration))
     return out
 
 
