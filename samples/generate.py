@@ -12,7 +12,9 @@ How a walk is made (all in metres and seconds, then written in centimetres):
    double-support time: from standing, a short first step, a longer second one,
    steady steps (with a little jitter), a shorter stopping step and a closing step
    that brings the feet side by side.  Each footstep is a fixed footprint (ankle
-   position with the foot flat, and the foot's yaw).
+   position with the foot flat, and the foot's yaw) laid along the walker's path, a
+   ground curve given by its curvature (straight, or gently curving for most
+   neutral walks).
 2. **Feet.**  A stance foot never slides: after heel strike it rolls down about the
    heel, stays flat, then rolls up about the ball of the foot (the Toes joint stays
    put) until toe-off.  A swing foot follows a Hermite curve from toe-off to the next
