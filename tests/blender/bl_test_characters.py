@@ -35,7 +35,8 @@ def test_rig_and_bake_follow_capture_positions():
     assert bpy.data.objects[character.body].modifiers["Armature"].object == obj
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, len(positions)
-    crowd.bake_characters([character], 1, len(positions), remove_drivers=True)
+    obj.select_set(True)
+    assert bpy.ops.locostyle.bake(remove_drivers=True) == {'FINISHED'}  # the panel's Bake
     assert not any(c.name.startswith("LS ") for pb in obj.pose.bones for c in pb.constraints)
     assert not [o for o in bpy.data.objects if o.get("locostyle_target")]
     action = obj.animation_data.action
@@ -201,6 +202,10 @@ def test_export_bvh_reads_back():
     crowd.bake_characters([character], 1, len(positions), remove_drivers=True)
     obj = bpy.data.objects[character.armature]
     bpy.context.view_layer.objects.active = obj
+    # the panel's Bake finds characters from any of their objects (here: the body)
+    assert [c.armature for c in operators.characters_in([bpy.data.objects[character.body]])] == [obj.name] \
+        if character.body else True
+    assert [c.armature for c in operators.characters_in([obj])] == [obj.name]
     path = blutil.temp_dir() / "out.bvh"
     assert bpy.ops.locostyle.export_bvh(filepath=str(path)) == {'FINISHED'}
     back = bvh.read(path)

@@ -400,7 +400,7 @@ def characters_in(objects) -> list[rig.Character]:
     roots = []
     for obj in objects:
         root = obj
-        while root is not None and not root.get("locostyle_character") is True:
+        while root is not None and "locostyle_root" not in root:
             root = root.parent
         if root is not None and root not in roots:
             roots.append(root)

@@ -335,7 +335,7 @@ def create_character(name: str, skeleton, positions_y_up: np.ndarray, frame_star
     collection.objects.link(root)
     root.location = location
     root.rotation_euler = (0.0, 0.0, heading)
-    root["locostyle_character"] = True
+    root["locostyle_root"] = 1  # marks a character root (IDProperties store True as 1)
 
     if template is not None:
         obj = bpy.data.objects.new(f"{name}_rig", template.data)
