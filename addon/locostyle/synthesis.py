@@ -12,6 +12,11 @@
 3. along a path, each step draws ``candidates`` samples (default 300, one batched call)
    and keeps the one whose root ends closest to where the walk should be on the path
    (the path point a proportional share of the remaining length ahead), facing along it;
+   optionally (``consistent=True``) each clip's root velocities are scaled so that over its
+   sampled duration the root travels as far as the stance foot moves back in the body
+   frame (``consistent_velocities``); measured on the acceptance library it lowers
+   cleaned sliding only from 5.4 to 4.2 cm/s but slows the walk from 0.89 to 0.62 m/s
+   (most raw sliding comes from the autoencoder's reconstruction), so it is off by default;
 4. each clip is resampled from the window length to its duration and stitched in feature
    space (``stitching``), integrated into world positions (``features_to_positions``)
    from the path start (or the origin facing +Z);
@@ -62,6 +67,39 @@ def sample_clips(library: Library, primitive: str, style: str, n: int, seed: int
     y = np.ascontiguousarray(x.reshape(n, c["window"] // 2, c["filters"]))
     clips = np.asarray(library.convae().decode(y), dtype=np.float32).reshape(n, c["window"], c["channels"])
     return library.denormalise(clips)
+
+
+_FOOT = {0: (15, 16), 1: (19, 20)}  # stance side -> (Foot, Toes) joints (left 0, right 1)
+
+
+def stance_side(primitive: str) -> Optional[int]:
+    short = primitive.split("_", 1)[-1].lower()
+    return 0 if "leftstance" in short else 1 if "rightstance" in short else None
+
+
+def consistent_velocities(clips: np.ndarray, durations: np.ndarray, primitive: str,
+                          limits: Tuple[float, float] = (0.5, 2.0)) -> np.ndarray:
+    """Scale each clip's root velocities (ground and turning) so that, played over its
+    sampled duration, the root travels as far as the stance foot moves back in the body
+    frame: the stance foot then stays planted. The pose (and its timing from the duration
+    model) is kept; the stride comes from the pose, the cadence from the duration.
+    Returns the scaled clips (K, T, 66)."""
+    side = stance_side(primitive)
+    out = np.array(clips, dtype=np.float32, copy=True)
+    if side is None:
+        return out
+    a, t = _FOOT[side]
+    foot = 0.5 * (out[:, :, 3 * a:3 * a + 3] + out[:, :, 3 * t:3 * t + 3])[:, :, [0, 2]].astype(np.float64)
+    _, end, he = integrate_root(out, durations, (0.0, 0.0), 0.0)
+    c, s = np.cos(he), np.sin(he)
+    fx, fz = foot[:, -1, 0], foot[:, -1, 1]
+    world_end = np.stack([fx * c + fz * s, -fx * s + fz * c], axis=1)
+    need = -(world_end - foot[:, 0])
+    denom = (end ** 2).sum(1)
+    scale = np.where(denom > 1e-8, (need * end).sum(1) / np.maximum(denom, 1e-8), 1.0)
+    scale = np.clip(scale, limits[0], limits[1])
+    out[:, :, 63:66] *= scale[:, None, None].astype(np.float32)
+    return out
 
 
 def _clip_frames(duration: float, frame_time: float) -> int:
@@ -144,7 +182,7 @@ def steps_for_path(library: Library, action: str, length: float) -> int:
 
 def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, seed: int = 0,
                     path=None, action: str = "walk", candidates: Optional[int] = None,
-                    clean: bool = True, blend: int = 6) -> GeneratedMotion:
+                    clean: bool = True, blend: int = 6, consistent: bool = False) -> GeneratedMotion:
     """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres."""
     t0 = time.perf_counter()
     library.check_style(style)
@@ -176,6 +214,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         for k, (name, idx) in enumerate(sorted(order.items())):
             batch = sample_clips(library, name, style, len(idx), int(seeds[k]))
             d = library.duration_model(name, style).sample(len(idx), rng)
+            if consistent:
+                batch = consistent_velocities(batch, d, name)
             for j, i in enumerate(idx):
                 clips[i] = (batch[j], float(d[j]))
         for c, d in clips:
@@ -187,6 +227,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         for i, name in enumerate(walk):
             batch = sample_clips(library, name, style, n_cand, int(seeds[i]))
             d = library.duration_model(name, style).sample(n_cand, rng)
+            if consistent:
+                batch = consistent_velocities(batch, d, name)
             _, ends, heads = integrate_root(batch, d, pos, head)
             if poly is not None:
                 remaining = len(walk) - i
