@@ -153,3 +153,35 @@ def test_panels_draw_real_properties_and_operators():
     import locostyle
 
     locostyle.unregister()
+
+
+def test_bone_map_presets_match_their_rigs():
+    from locostyle.blender import bone_maps
+
+    rigify = ["root", "DEF-spine", "DEF-spine.001", "DEF-spine.002", "DEF-spine.003", "DEF-spine.004",
+              "DEF-spine.005", "DEF-spine.006"] + [f"DEF-{b}.{s}" for s in "LR" for b in
+                                                   ("shoulder", "upper_arm", "forearm", "hand", "thigh", "shin",
+                                                    "foot", "toe")] + ["ORG-spine", "MCH-foot.L"]
+    unreal = ["root", "pelvis", "spine_01", "spine_02", "spine_03", "neck_01", "head"] + [
+        f"{b}_{s}" for s in "lr" for b in ("clavicle", "upperarm", "lowerarm", "hand", "thigh", "calf", "foot",
+                                            "ball")]
+    cmu = ["Hips", "LowerBack", "Spine", "Spine1", "Neck", "Neck1", "Head"] + [
+        f"{s}{b}" for s in ("Left", "Right") for b in ("Shoulder", "Arm", "ForeArm", "Hand", "UpLeg", "Leg",
+                                                       "Foot", "ToeBase")]
+    for names, preset, checks in (
+            (rigify, "RIGIFY", {"Hips": "DEF-spine", "Chest": "DEF-spine.003", "LowerLeg_R": "DEF-shin.R"}),
+            (unreal, "GAME_ENGINE", {"Hips": "pelvis", "Toes_L": "ball_l", "Shoulder_R": "clavicle_r"}),
+            (cmu, "CMU", {"Chest": "Spine1", "LowerArm_L": "LeftForeArm"}),
+            (list(bone_maps.CANONICAL_JOINTS), "LIBRARY", {"Head": "Head"})):
+        key, mapping = bone_maps.auto_map(names)
+        assert key == preset, (key, preset)
+        assert len(mapping) == 21 and len(set(mapping.values())) == 21, mapping
+        for joint, bone in checks.items():
+            assert mapping[joint] == bone, (joint, mapping[joint], bone)
+    # keyword matching fills a rig that follows no preset
+    odd = ["pelvis_jnt", "spine_jnt", "chest_jnt", "neck_jnt", "head_jnt"] + [
+        f"{side}_{b}" for side in ("left", "right") for b in ("collar", "upperarm", "forearm", "wrist", "thigh",
+                                                              "shin", "ankle", "toe")]
+    _, mapping = bone_maps.auto_map(odd)
+    assert mapping["Hips"] == "pelvis_jnt" and mapping["LowerArm_R"] == "right_forearm"
+    assert mapping["Foot_L"] == "left_ankle" and mapping["Shoulder_L"] == "left_collar", mapping
