@@ -233,9 +233,10 @@ class _JobOperator:
 
     def modal(self, context, event):
         job, settings = self._job, _settings(context)
-        if event.type == 'ESC':
+        if event.type == 'ESC' and event.value == 'PRESS':
             job.cancel()
             settings.job_message = "cancelling..."
+            return {'RUNNING_MODAL'}
         if event.type == 'TIMER':
             stage, fraction, message = job.snapshot()
             settings.job_progress = fraction
