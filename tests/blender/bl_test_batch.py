@@ -84,3 +84,50 @@ def test_worker_job_runs_training_off_the_main_thread_and_cancels():
     job.start().join(120)
     assert isinstance(job.error, locostyle.Cancelled), job.error_text
     assert not (folder / "never.lsl").exists()
+
+
+def test_modal_job_flow_with_simulated_timer_and_esc():
+    """Headless Blender fires no timers, so drive the Train operator's modal handler by
+    hand: progress reaches the panel's properties, the result is applied on the main
+    thread, and Esc cancels a running job without writing the library."""
+    import time
+    from types import SimpleNamespace
+
+    from locostyle import training
+    from locostyle.blender import jobs, operators
+
+    blutil.enable_addon()
+    folder = blutil.temp_dir()
+    s = bpy.context.scene.locostyle
+    s.library_path = str(folder / "modal.lsl")
+    files = sorted(blutil.SAMPLES.glob("*_walk_normal_*.bvh"))[:6]
+    context = SimpleNamespace(scene=bpy.context.scene, screen=None,
+                              window_manager=SimpleNamespace(event_timer_remove=lambda timer: None))
+    reports = []
+
+    def run(job_work, events):
+        op = SimpleNamespace(_timer=None, report=lambda kind, msg: reports.append((kind, msg)))
+        op.finish = lambda ctx, result: operators.LOCOSTYLE_OT_train.finish(op, ctx, result)
+        op._complete = lambda ctx, job: operators._JobOperator._complete(op, ctx, job)
+        op._job = jobs.Job("train", job_work).start()
+        seen, result = [], {'PASS_THROUGH'}
+        for kind in events:
+            result = operators._JobOperator.modal(op, context, SimpleNamespace(type=kind, value='PRESS'))
+            seen.append(s.job_progress)
+        deadline = time.time() + 120
+        while result == {'PASS_THROUGH'} or result == {'RUNNING_MODAL'}:
+            assert time.time() < deadline, "the job did not finish"
+            time.sleep(0.05)
+            result = operators._JobOperator.modal(op, context, SimpleNamespace(type='TIMER', value='NOTHING'))
+            seen.append(s.job_progress)
+        return result, seen
+
+    settings = training.TrainSettings.tiny()
+    result, seen = run(lambda p: training.train_library(files, s.library_path, settings=settings, progress=p), [])
+    assert result == {'FINISHED'} and (folder / "modal.lsl").is_file(), (result, reports, s.job_message)
+    assert [st.name for st in s.styles] == ["neutral"] and s.job_progress == 1.0 and not s.job_running
+    slow = training.TrainSettings.tiny(epochs_ae=500)
+    result, _ = run(lambda p: training.train_library(files, folder / "never.lsl", settings=slow, progress=p),
+                    ['TIMER', 'ESC'])
+    assert result == {'CANCELLED'} and "cancelled" in s.job_message
+    assert not (folder / "never.lsl").exists()
