@@ -329,12 +329,20 @@ class LOCOSTYLE_OT_add_style(_JobOperator, bpy.types.Operator):
 
 # ---------------------------------------------------------------- generation
 
+def _layout_curve(s) -> str | None:
+    """The curve for the CURVE layout: the panel's choice, else the active curve object."""
+    if s.curve is not None:
+        return s.curve.name
+    active = bpy.context.active_object
+    return active.name if active is not None and active.type == 'CURVE' else None
+
+
 def crowd_settings_from(s, styles, count) -> crowd.CrowdSettings:
     """CrowdSettings from the panel's properties."""
     return crowd.CrowdSettings(
         styles=styles, count=count, steps=s.steps, duration=s.duration if s.use_duration else 0.0,
         seed=s.seed, layout=s.layout, spacing=s.spacing, area=tuple(s.area),
-        curve=s.curve.name if s.curve else None, time_offset=s.time_offset,
+        curve=_layout_curve(s), time_offset=s.time_offset,
         variation=s.variation, body=s.body, bake=s.bake_after, remove_drivers=s.remove_drivers,
         frame_start=bpy.context.scene.frame_start)
 
