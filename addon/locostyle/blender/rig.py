@@ -21,7 +21,6 @@ import bpy
 import numpy as np
 
 from . import armature as arm
-from . import keys
 from .importer import create_empties
 
 CANONICAL_JOINTS = (
@@ -394,14 +393,6 @@ def finish_character(character: Character, names: Sequence[str], frame_start: in
     return character
 
 
-def copy_pole_angles(source: bpy.types.Object, dest: bpy.types.Object) -> None:
-    """Give ``dest`` the IK pole angles chosen for ``source`` (same skeleton and rolls)."""
-    for pb in source.pose.bones:
-        ik = pb.constraints.get("LS IK")
-        if ik is not None:
-            dest.pose.bones[pb.name].constraints["LS IK"].pole_angle = ik.pole_angle
-
-
 def remove_drivers(character: Character) -> None:
     """Delete the character's joint and pole empties and its LS constraints (after a bake)."""
     remove_drivers_of([character])
@@ -487,9 +478,3 @@ def joint_world_positions(obj: bpy.types.Object, bone_names: Sequence[str]) -> n
     index = {b.name: i for i, b in enumerate(obj.pose.bones)}
     heads = np.array([mats[index[b], :3, 3] for b in bone_names])
     return heads @ mw[:3, :3].T + mw[:3, 3]
-
-
-def write_positions_as_keys(empty: bpy.types.Object, points: np.ndarray, frame_start: int = 1) -> None:
-    """Replace an empty's location animation with ``points`` (F, 3)."""
-    action = keys.new_action(empty, empty.name)
-    keys.write_curves(action, [("location", i, "Location", points[:, i]) for i in range(3)], frame_start)
