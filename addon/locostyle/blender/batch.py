@@ -86,9 +86,9 @@ def script_args(argv: Sequence[str] | None = None) -> list[str]:
 def ensure_registered() -> None:
     """Register the add-on when it is not enabled (running from a checkout)."""
     if not hasattr(bpy.types.Scene, "locostyle"):
-        import locostyle
+        from .. import register  # the package, whatever name it was installed under
 
-        locostyle.register()
+        register()
 
 
 def clear_scene() -> None:
@@ -151,7 +151,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(script_args(argv))
     t0 = time.perf_counter()
     ensure_registered()
-    import locostyle.blender as lsb
+    from .. import blender as lsb
 
     if args.scene_file:
         bpy.ops.wm.open_mainfile(filepath=args.scene_file)
