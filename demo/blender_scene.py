@@ -9,7 +9,10 @@ What it does, with the core (``locostyle.synthesis``) and the add-on's Blender l
 (``locostyle.blender.rig`` / ``crowd``):
 
 1. one walk per character along its own lane of a gently curving path
-   (``synthesis.generate_motion(..., path=lane)``), styles assigned lane by lane;
+   (``synthesis.generate_motion(..., path=lane, consistent=True)``: root velocities made
+   consistent with each step's stride and duration, which keeps the styles' speeds: on the
+   demo library old 0.82, proud 1.38, tired 0.74 m/s against 0.69, 1.46, 0.65 in their
+   examples, where the raw velocities give 1.37, 1.32, 1.30), styles assigned lane by lane;
 2. a position-driven character per walk (armature + capsule body), baked to keyframes
    in one pass, then the driving empties removed, so each armature holds a plain action;
 3. a ground, the path drawn as a curve, a camera and Workbench settings;
@@ -55,6 +58,9 @@ def parse_args(argv):
     ap.add_argument("--length", type=float, default=14.0, help="path length in metres")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--candidates", type=int, default=120)
+    ap.add_argument("--raw-velocities", action="store_true",
+                    help="keep the sampled root velocities (default: make them consistent with "
+                         "stride and cadence, synthesis.generate_motion(consistent=True))")
     ap.add_argument("--resolution", default="1280x720")
     ap.add_argument("--video", action="store_true", help="also render a short video (FFmpeg)")
     ap.add_argument("--video-resolution", default="480x270")
@@ -183,7 +189,8 @@ def build(args) -> dict:
         lane_path = offset_path(path, lateral, back=1.6 * row)
         t = time.perf_counter()
         g = synthesis.generate_motion(lib, style=style, seed=args.seed * 1000 + i, path=lane_path,
-                                      candidates=args.candidates)
+                                      candidates=args.candidates,
+                                      consistent=not args.raw_velocities)
         name = f"LS_{i + 1:02d}_{style}"
         character = rig.create_character(name, lib.skeleton, g.positions, frame_start=1,
                                          collection=coll, body=True)

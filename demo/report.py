@@ -74,7 +74,8 @@ def style_check(lib, samples: Path, n: int = 3):
     rows = []
     for style in lib.styles:
         gen = [walk_stats(g.positions, g.frame_time) for g in
-               (synthesis.generate_motion(lib, style=style, steps=10, seed=s) for s in range(n))]
+               (synthesis.generate_motion(lib, style=style, steps=10, seed=s, consistent=True)
+                for s in range(n))]
         key = "normal" if style == "neutral" else style
         files = sorted(samples.glob(f"*_{key}_*.bvh")) if samples.is_dir() else []
         ex = [walk_stats(*dataset.load_canonical(f)) for f in files[:6]]
@@ -163,7 +164,7 @@ def main(argv=None) -> int:
     for col, (idx, label) in enumerate(((0, "walking speed (m/s)"), (1, "trunk lean (deg, + forward)"))):
         ax = fig.add_subplot(gs[1, col])
         x = np.arange(len(rows))
-        ax.bar(x - 0.2, [r[1][idx] for r in rows], 0.4, label="generated",
+        ax.bar(x - 0.2, [r[1][idx] for r in rows], 0.4, label="generated (as in the demo)",
                color=[STYLE_COLOURS.get(r[0], "#aa66cc") for r in rows])
         ax.bar(x + 0.2, [r[2][idx] if r[2] is not None else 0 for r in rows], 0.4,
                label="examples / training data", color="white", edgecolor="k", hatch="//")
