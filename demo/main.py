@@ -81,10 +81,12 @@ def run(cmd, log_path: Path, label: str, env=None, show=None) -> None:
                     now = time.perf_counter()
                     important = text.startswith(("wrote ", "added style", "[blender]",
                                                  "ERROR", "Error", "Traceback"))
-                    if TTY and not important:
+                    if TTY and not important:         # one status line, rewritten
                         sys.stdout.write(f"\r[{elapsed()}]   {label}: {text[:110]:<110}")
                         sys.stdout.flush()
                     elif important or now - last_shown > 10.0:
+                        if TTY:
+                            sys.stdout.write("\r" + " " * 130 + "\r")
                         print(f"[{elapsed()}]   {label}: {text[:150]}", flush=True)
                         last_shown = now
             rc = proc.wait()
