@@ -317,7 +317,10 @@ class Library:
             raise ModelError(f"'{path}': malformed style library metadata ({exc!r})") from None
         if skel.offsets.shape != (len(skel.joint_names), 3) or len(skel.parents) != len(skel.joint_names):
             raise ModelError(f"'{path}': skeleton arrays do not match its {len(skel.joint_names)} joints")
-        channels = int(lib.convae_config.get("channels", 0))
+        channels = lib.convae_config.get("channels", 0)
+        if not isinstance(channels, int) or isinstance(channels, bool):
+            raise ModelError(f"'{path}': malformed style library metadata (convae channels "
+                             f"{channels!r}, expected an integer)")
         if lib.norm_mean.shape != (channels,) or lib.norm_std.shape != (channels,):
             raise ModelError(f"'{path}': normalisation statistics have shape {lib.norm_mean.shape}, "
                              f"expected ({channels},)")
