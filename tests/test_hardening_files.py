@@ -244,3 +244,51 @@ def test_library_with_a_huge_model_config_is_refused_before_building(tiny_librar
             lib.vae(lib.primitive_names()[0])
         else:
             lib.convae()
+
+
+def _json_paths(obj, prefix=()):
+    """Every key path of a JSON tree (the first two items of lists)."""
+    if prefix:
+        yield prefix
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _json_paths(v, prefix + (k,))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj[:2]):
+            yield from _json_paths(v, prefix + (i,))
+
+
+def test_library_metadata_with_any_field_of_the_wrong_type_loads_or_raises_model_error(
+        tiny_library, tmp_path):
+    """Fields of a real library's metadata (40 drawn at random and convae.channels) replaced
+    by None, a list, a string or a negative number: Library.load gives a Library or
+    ModelError, never another exception.
+    (Regression, fix in library.py: convae.channels of the wrong type raised TypeError.)"""
+    import os
+    import tempfile
+    tensors, meta = store.load(tiny_library)
+    # hundreds of fsynced saves: in RAM (tmpfs) where there is one
+    shm = "/dev/shm" if os.access("/dev/shm", os.W_OK) else None
+    folder = Path(tempfile.mkdtemp(dir=shm)) if shm else tmp_path
+    p = folder / "typed.lib"
+    outcomes = {"loaded": 0, "ModelError": 0}
+    paths = list(_json_paths(meta))
+    chosen = [("convae", "channels")] + random.Random(11).sample(paths, min(40, len(paths)))
+    for k, path in enumerate(chosen):
+        for value in ((None, "x") if k % 2 else ([], -1)):
+            m = copy.deepcopy(meta)
+            node = m
+            for k in path[:-1]:
+                node = node[k]
+            node[path[-1]] = value
+            store.save(p, tensors, m)
+            try:
+                Library.load(p)
+                outcomes["loaded"] += 1
+            except locostyle.ModelError as exc:
+                assert "typed.lib" in str(exc)
+                outcomes["ModelError"] += 1
+    if shm:
+        p.unlink(missing_ok=True)
+        folder.rmdir()
+    assert outcomes["ModelError"] > 20, outcomes
