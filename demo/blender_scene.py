@@ -250,6 +250,21 @@ def render_still(scene, final: Path, frame: int) -> None:
     os.replace(tmp, final)
 
 
+def follow_crowd(scene, frames: tuple, every: int = 15) -> None:
+    """Key the camera so it travels beside the crowd (for the video; saved scene unchanged)."""
+    from mathutils import Vector
+
+    cam = scene.camera
+    offset = cam.location - Vector(tuple(crowd_centre(frames[0])[:2]) + (0.0,))
+    for f in list(range(frames[0], frames[1] + 1, every)) + [frames[1]]:
+        c = crowd_centre(f)
+        cam.location = Vector((float(c[0]), float(c[1]), 0.0)) + offset
+        cam.rotation_euler = (Vector((float(c[0]), float(c[1]), 0.9)) - cam.location
+                              ).to_track_quat('-Z', 'Y').to_euler()
+        cam.keyframe_insert("location", frame=f)
+        cam.keyframe_insert("rotation_euler", frame=f)
+
+
 def render_video(scene, final: Path, resolution: str, frames: tuple) -> bool:
     if not getattr(bpy.app.build_options, "codec_ffmpeg", False):
         log("this Blender build has no FFmpeg: no video")
@@ -272,6 +287,7 @@ def render_video(scene, final: Path, resolution: str, frames: tuple) -> bool:
     scene.render.ffmpeg.constant_rate_factor = 'MEDIUM'
     scene.render.filepath = str(tmp)
     scene.render.use_file_extension = False
+    follow_crowd(scene, frames)
     log(f"rendering video frames {frames[0]}-{frames[1]} at {resolution} ...")
     t = time.perf_counter()
     bpy.ops.render.render(animation=True)
