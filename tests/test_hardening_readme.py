@@ -17,6 +17,7 @@ import pytest
 
 import locostyle
 from locostyle import bvh, model_file, nn, store
+from locostyle.library import Library
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -311,6 +312,62 @@ def m_nan(p):
     return model_file.load, _store_meta(p, meta, params)
 
 
+def m_huge_config(p):
+    meta = _meta_of(_model(p))
+    meta["config"] = {"input_dim": 1 << 24, "hidden": [1], "latent": 2}
+    meta["num_params"] = 10
+    return model_file.load, _store_meta(p, meta, np.zeros(10, np.float32))
+
+
+_LIBRARY = {}
+
+
+def _library(p):
+    """A copy of a tiny trained style library (trained once per session) at p."""
+    if "bytes" not in _LIBRARY:
+        import sys
+        import tempfile
+        from locostyle import training
+        sys.path.insert(0, str(ROOT / "samples"))
+        try:
+            import generate
+        finally:
+            sys.path.pop(0)
+        d = Path(tempfile.mkdtemp())
+        files = [str(f) for f in generate.generate(d, neutral=3, examples=0, verbose=False)]
+        training.train_library(files, str(d / "t.lib"),
+                               settings=training.TrainSettings.tiny(epochs_ae=1, epochs_vae=1))
+        _LIBRARY["bytes"] = (d / "t.lib").read_bytes()
+        import shutil
+        shutil.rmtree(d, ignore_errors=True)
+    p.write_bytes(_LIBRARY["bytes"])
+    return p
+
+
+def _library_edit(p, edit):
+    tensors, meta = store.load(_library(p))
+    edit(tensors, meta)
+    store.save(p, tensors, meta)
+    return Library.load, p
+
+
+def m_model_as_library(p):
+    return Library.load, _model(p)
+
+
+def m_newer_library(p):
+    from locostyle import library
+    return _library_edit(p, lambda t, m: m.update(version=library.FORMAT_VERSION + 1))
+
+
+def m_library_missing_tensor(p):
+    return _library_edit(p, lambda t, m: t.pop("norm/std"))
+
+
+def m_library_bad_metadata(p):
+    return _library_edit(p, lambda t, m: m.update(primitives=[]))
+
+
 MODEL_ROWS = {
     "empty file": [m_empty],
     "a folder": [m_folder],
@@ -333,6 +390,11 @@ MODEL_ROWS = {
     "trained for another skeleton": [m_skeleton],
     "parameters do not fit the sizes": [m_params_count, m_params_config],
     "NaN in the parameters": [m_nan],
+    "a config asking for more parameters than the file holds (a crafted file)": [m_huge_config],
+    "a model file (or another store) opened as a style library": [m_model_as_library],
+    "a style library from a newer LocoStyle": [m_newer_library],
+    "a style library without one of its tensors": [m_library_missing_tensor],
+    "a style library whose metadata has the wrong shape": [m_library_bad_metadata],
 }
 
 
