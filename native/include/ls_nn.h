@@ -6,7 +6,9 @@
  *   feature maps    y [n, window/2, filters]         (e.g. n x 30 x 256)
  *   VAE inputs      v [n, input_dim]                 (e.g. n x 7680 = 30*256 flattened)
  * Parameters, gradients and Adam state each live in one allocation per model;
- * working buffers are allocated once per call to *_train, not per step.
+ * working buffers are allocated at most once per call to *_train, never per
+ * step, and are kept with the model for its next *_train call (freed by
+ * *_free).
  * Results repeat exactly for a given seed and thread count.
  * Functions never touch global mutable state; different models may be used
  * from different threads at the same time. */

@@ -44,7 +44,14 @@
 #include <string.h>
 
 #ifndef ENC_CHUNK
-#define ENC_CHUNK 32 /* clips per chunk in encode/decode (8..64 measured alike; 64 slightly slower) */
+#define ENC_CHUNK 64 /* clips per call of the layer loops in encode/decode */
+#endif
+/* Clips per im2col chunk: the im2col matrices are built CC clips at a time
+ * into a few-MB buffer that stays in cache and is rebuilt where the backward
+ * pass needs it again, instead of one 25 MB matrix per batch (whose first
+ * touch alone, page faults on this VM, cost more than the copy). */
+#ifndef CC
+#define CC 8
 #endif
 
 struct ls_convae {
@@ -52,6 +59,10 @@ struct ls_convae {
     size_t n_params, we, be, wd, bd; /* offsets: We [F,K,C], be [F], Wd [C,K,F], bd [C] */
     float *params, *grads, *adam_m, *adam_v;
     int holden; /* internal: Holden's random-slot un-pooling in training */
+    /* training buffers, kept from one *_train call to the next (allocated
+     * when a call needs a bigger batch or another un-pooling mode) */
+    struct convae_work *work;
+    int work_batch, work_holden;
 };
 
 static int floordiv2(int a) { return a >= 0 ? a / 2 : -((-a + 1) / 2); }
@@ -127,9 +138,15 @@ int ls_convae_create(ls_convae **out, const ls_convae_config *cfg, uint64_t seed
     return LS_OK;
 }
 
+static void work_free(struct convae_work *w);
+
 void ls_convae_free(ls_convae *m)
 {
     if (!m) return;
+    if (m->work) {
+        work_free(m->work);
+        free(m->work);
+    }
     free(m->params);
     free(m->grads);
     free(m->adam_m);
@@ -195,26 +212,33 @@ static void poly_weights_flip(float *Vr, const float *V, int C, int F, int NJ)
 }
 
 /* out [B, T, C] = decoder(y [B, T/2, F]) with polyphase weights V; ycols
- * [B*S, NJ*F] workspace (kept for the backward pass). */
+ * [CC*S, NJ*F] workspace. */
 static void poly_decode(float *out, float *ycols, const float *y, const float *V, const float *bd,
                         int B, int S, int C, int F, int NJ)
 {
-    ls_im2col_time(ycols, y, B, S, F, NJ);
     for (size_t r = 0; r < (size_t)B * S; r++) {
         memcpy(out + r * 2 * C, bd, sizeof(float) * C);
         memcpy(out + r * 2 * C + C, bd, sizeof(float) * C);
     }
-    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, B * S, 2 * C, NJ * F, 1.0f, ycols, NJ * F,
-                V, NJ * F, 1.0f, out, 2 * C);
+    for (int c0 = 0; c0 < B; c0 += CC) {
+        int cb = B - c0 < CC ? B - c0 : CC;
+        ls_im2col_time(ycols, y + (size_t)c0 * S * F, cb, S, F, NJ);
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, cb * S, 2 * C, NJ * F, 1.0f, ycols,
+                    NJ * F, V, NJ * F, 1.0f, out + (size_t)c0 * S * 2 * C, 2 * C);
+    }
 }
 
-/* Encoder without dropout: xcols [B*T, K*C], h [B*T, F] workspaces. */
+/* Encoder without dropout: xcols [CC*T, K*C], h [B*T, F] workspaces. */
 static void encode_batch(const ls_convae *m, const float *x, int B, float *xcols, float *h,
                          float *y, uint8_t *arg)
 {
     const ls_convae_config *c = &m->cfg;
     int T = c->window, C = c->channels, F = c->filters, K = c->kernel;
-    ls_conv1d_forward(h, xcols, x, m->params + m->we, m->params + m->be, B, T, C, F, K);
+    for (int c0 = 0; c0 < B; c0 += CC) {
+        int cb = B - c0 < CC ? B - c0 : CC;
+        ls_conv1d_forward(h + (size_t)c0 * T * F, xcols, x + (size_t)c0 * T * C,
+                          m->params + m->we, m->params + m->be, cb, T, C, F, K);
+    }
     ls_relu_forward(h, h, (size_t)B * T * F);
     ls_maxpool2_forward(y, arg, h, B, T, F);
 }
@@ -241,7 +265,7 @@ int ls_convae_encode(const ls_convae *m, const float *x, int n, float *y, int th
     const ls_convae_config *c = &m->cfg;
     size_t T = c->window, C = c->channels, F = c->filters, K = c->kernel, S = T / 2;
     int B = n < ENC_CHUNK ? n : ENC_CHUNK;
-    float *xcols = malloc(sizeof(float) * B * T * K * C);
+    float *xcols = malloc(sizeof(float) * (B < CC ? B : CC) * T * K * C);
     float *h = malloc(sizeof(float) * B * T * F);
     uint8_t *arg = malloc((size_t)B * S * F);
     if (!xcols || !h || !arg) {
@@ -267,7 +291,7 @@ int ls_convae_decode(const ls_convae *m, const float *y, int n, float *x, int th
     int NJ = 2 * poly_half(K) + 1;
     int B = n < ENC_CHUNK ? n : ENC_CHUNK;
     float *V = malloc(sizeof(float) * (size_t)2 * C * NJ * F);
-    float *ycols = malloc(sizeof(float) * (size_t)B * S * NJ * F);
+    float *ycols = malloc(sizeof(float) * (size_t)(B < CC ? B : CC) * S * NJ * F);
     if (!V || !ycols) {
         free(V), free(ycols);
         return ls_error_set(err, LS_ERR_NOMEM, "ls_convae_decode: out of memory");
@@ -286,15 +310,15 @@ int ls_convae_decode(const ls_convae *m, const float *y, int n, float *x, int th
 
 /* ---- training ------------------------------------------------------------------------ */
 
-typedef struct convae_work {
+struct convae_work {
     float *xb, *xd, *mask, *xcols, *h, *y, *dh, *dy, *out, *dout;
     float *V, *Vr, *ycols, *dcols, *dV;
     float *u, *ucols; /* Holden mode: un-pooled map and its im2col (dcols reused for du cols) */
     uint8_t *arg, *slot;
-    int *order;
     void *blocks[20];
     int n_blocks;
-} convae_work;
+};
+typedef struct convae_work convae_work;
 
 static void *work_take(convae_work *w, size_t bytes)
 {
@@ -309,7 +333,7 @@ static void work_free(convae_work *w)
     w->n_blocks = 0;
 }
 
-static int work_alloc(convae_work *w, const ls_convae *m, int B, int n)
+static int work_alloc(convae_work *w, const ls_convae *m, int B)
 {
     const ls_convae_config *c = &m->cfg;
     size_t T = c->window, C = c->channels, F = c->filters, K = c->kernel, S = T / 2;
@@ -317,18 +341,17 @@ static int work_alloc(convae_work *w, const ls_convae *m, int B, int n)
     memset(w, 0, sizeof *w);
     int ok = (w->xb = work_take(w, fs * Bz * T * C)) && (w->xd = work_take(w, fs * Bz * T * C)) &&
              (w->mask = work_take(w, fs * Bz * T * C)) &&
-             (w->xcols = work_take(w, fs * Bz * T * K * C)) &&
+             (w->xcols = work_take(w, fs * (Bz < CC ? Bz : CC) * T * K * C)) &&
              (w->h = work_take(w, fs * Bz * T * F)) && (w->dh = work_take(w, fs * Bz * T * F)) &&
              (w->y = work_take(w, fs * Bz * S * F)) && (w->dy = work_take(w, fs * Bz * S * F)) &&
              (w->out = work_take(w, fs * Bz * T * C)) &&
-             (w->dout = work_take(w, fs * Bz * T * C)) && (w->arg = work_take(w, Bz * S * F)) &&
-             (w->order = work_take(w, sizeof(int) * (size_t)n));
+             (w->dout = work_take(w, fs * Bz * T * C)) && (w->arg = work_take(w, Bz * S * F));
     if (ok && !m->holden)
         ok = (w->V = work_take(w, fs * 2 * C * NJ * F)) &&
              (w->Vr = work_take(w, fs * 2 * C * NJ * F)) &&
              (w->dV = work_take(w, fs * 2 * C * NJ * F)) &&
-             (w->ycols = work_take(w, fs * Bz * S * NJ * F)) &&
-             (w->dcols = work_take(w, fs * Bz * S * NJ * 2 * C));
+             (w->ycols = work_take(w, fs * (Bz < CC ? Bz : CC) * S * NJ * F)) &&
+             (w->dcols = work_take(w, fs * (Bz < CC ? Bz : CC) * S * NJ * 2 * C));
     if (ok && m->holden)
         ok = (w->u = work_take(w, fs * Bz * T * F)) &&
              (w->ucols = work_take(w, fs * Bz * T * K * F)) &&
@@ -338,6 +361,27 @@ static int work_alloc(convae_work *w, const ls_convae *m, int B, int n)
         return LS_ERR_NOMEM;
     }
     return LS_OK;
+}
+
+/* The model's training buffers for batches of up to B windows. */
+static convae_work *get_work(ls_convae *m, int B)
+{
+    if (m->work && m->work_batch >= B && m->work_holden == m->holden) return m->work;
+    if (m->work) {
+        work_free(m->work);
+        free(m->work);
+        m->work = NULL;
+    }
+    convae_work *w = malloc(sizeof *w);
+    if (!w) return NULL;
+    if (work_alloc(w, m, B)) {
+        free(w);
+        return NULL;
+    }
+    m->work = w;
+    m->work_batch = B;
+    m->work_holden = m->holden;
+    return w;
 }
 
 /* One training step's forward, loss and backward (gradients into m->grads).
@@ -369,18 +413,23 @@ static double train_step(ls_convae *m, convae_work *w, int B, ls_rng *r)
     memset(g + m->wd, 0, sizeof(float) * (m->n_params - m->wd));
     memset(w->dy, 0, sizeof(float) * (size_t)B * S * F);
     if (!m->holden) {
-        cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, 2 * C, NJ * F, B * S, 1.0f, w->dout,
-                    2 * C, w->ycols, NJ * F, 0.0f, w->dV, NJ * F);
-        poly_weights_backward(g + m->wd, w->dV, C, F, K);
         float *db = g + m->bd;
         for (size_t rr = 0; rr < (size_t)B * T; rr++) {
             const float *d = w->dout + rr * C;
             for (int k = 0; k < C; k++) db[k] += d[k];
         }
         poly_weights_flip(w->Vr, w->V, C, F, NJ);
-        ls_im2col_time(w->dcols, w->dout, B, S, 2 * C, NJ);
-        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, B * S, F, NJ * 2 * C, 1.0f,
-                    w->dcols, NJ * 2 * C, w->Vr, F, 0.0f, w->dy, F);
+        for (int c0 = 0; c0 < B; c0 += CC) {
+            int cb = B - c0 < CC ? B - c0 : CC;
+            const float *dout = w->dout + (size_t)c0 * T * C;
+            ls_im2col_time(w->ycols, w->y + (size_t)c0 * S * F, cb, S, F, NJ);
+            cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, 2 * C, NJ * F, cb * S, 1.0f, dout,
+                        2 * C, w->ycols, NJ * F, c0 ? 1.0f : 0.0f, w->dV, NJ * F);
+            ls_im2col_time(w->dcols, dout, cb, S, 2 * C, NJ);
+            cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cb * S, F, NJ * 2 * C, 1.0f,
+                        w->dcols, NJ * 2 * C, w->Vr, F, 0.0f, w->dy + (size_t)c0 * S * F, F);
+        }
+        poly_weights_backward(g + m->wd, w->dV, C, F, K);
     } else {
         memset(w->dh, 0, sizeof(float) * (size_t)B * T * F); /* du */
         ls_conv1d_backward(w->dh, g + m->wd, g + m->bd, w->dcols, w->dout, w->ucols,
@@ -399,8 +448,13 @@ static double train_step(ls_convae *m, convae_work *w, int B, ls_rng *r)
             if (h0[o] > 0.0f) dh0[o] = d[f];
         }
     }
-    cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, F, K * C, B * T, 1.0f, w->dh, F, w->xcols,
-                K * C, 0.0f, g + m->we, K * C);
+    for (int c0 = 0; c0 < B; c0 += CC) {
+        int cb = B - c0 < CC ? B - c0 : CC;
+        ls_im2col_time(w->xcols, w->xd + (size_t)c0 * T * C, cb, T, C, K);
+        cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, F, K * C, cb * T, 1.0f,
+                    w->dh + (size_t)c0 * T * F, F, w->xcols, K * C, c0 ? 1.0f : 0.0f, g + m->we,
+                    K * C);
+    }
     float *dbe = g + m->be;
     memset(dbe, 0, sizeof(float) * F);
     for (size_t rr = 0; rr < (size_t)B * T; rr++) {
@@ -427,9 +481,13 @@ int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *
                             (size_t)bad / TC, (size_t)bad % TC / c->channels,
                             (size_t)bad % c->channels);
     int B = tc->batch_size < n ? tc->batch_size : n;
-    convae_work w;
-    if (work_alloc(&w, m, B, n))
+    convae_work *wp = get_work(m, B);
+    int *order = malloc(sizeof(int) * (size_t)n);
+    if (!wp || !order) {
+        free(order);
         return ls_error_set(err, LS_ERR_NOMEM, "ls_convae_train: cannot allocate working buffers");
+    }
+    convae_work w = *wp;
     if (history)
         for (int i = 0; i < tc->epochs; i++) history[i] = NAN;
     ls_set_threads(tc->threads);
@@ -438,15 +496,15 @@ int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *
     ls_adam opt = {tc->learning_rate, tc->beta1, tc->beta2, tc->eps, 0};
     ls_rng r;
     ls_rng_seed(&r, tc->seed);
-    for (int i = 0; i < n; i++) w.order[i] = i;
+    for (int i = 0; i < n; i++) order[i] = i;
     int steps = (n + B - 1) / B;
     long t = 0;
     for (int e = 0; e < tc->epochs && rc == LS_OK; e++) {
-        ls_rng_shuffle(&r, w.order, n);
+        ls_rng_shuffle(&r, order, n);
         double sum = 0.0;
         for (int s = 0; s < steps; s++) {
             int r0 = s * B, bsz = n - r0 < B ? n - r0 : B;
-            ls_gather_rows(w.xb, x, w.order + r0, bsz, TC);
+            ls_gather_rows(w.xb, x, order + r0, bsz, TC);
             double loss = train_step(m, &w, bsz, &r);
             if (!isfinite((float)loss)) {
                 rc = ls_error_set(err, LS_ERR_NUMERIC,
@@ -492,7 +550,7 @@ int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *
             rc = ls_error_set(err, LS_ERR_CANCELLED, "ls_convae_train: cancelled after epoch %d",
                               e);
     }
-    work_free(&w);
+    free(order);
     return rc;
 }
 
@@ -500,8 +558,9 @@ int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *
 
 double ls_convae_loss_grad(ls_convae *m, const float *x, int B, float *grads)
 {
-    convae_work w;
-    if (work_alloc(&w, m, B, B)) return NAN;
+    convae_work *wp = get_work(m, B);
+    if (!wp) return NAN;
+    convae_work w = *wp;
     float p = m->cfg.dropout;
     m->cfg.dropout = 0.0f;
     ls_rng r;
@@ -510,6 +569,5 @@ double ls_convae_loss_grad(ls_convae *m, const float *x, int B, float *grads)
     double loss = train_step(m, &w, B, &r);
     m->cfg.dropout = p;
     if (grads) memcpy(grads, m->grads, sizeof(float) * m->n_params);
-    work_free(&w);
     return loss;
 }

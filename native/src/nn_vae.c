@@ -50,6 +50,11 @@ struct ls_vae {
     vae_layer layer[MAX_LAYERS];
     size_t n_params;
     float *params, *grads, *adam_m, *adam_v;
+    /* training buffers, kept from one ls_vae_train call to the next
+     * (allocated again when a call needs another batch shape) */
+    struct vae_work *work;
+    int work_B, work_P;
+    size_t work_gws;
 };
 
 /* ---- creation ------------------------------------------------------------ */
@@ -145,9 +150,12 @@ int ls_vae_create(ls_vae **out, const ls_vae_config *cfg, uint64_t seed, ls_erro
     return LS_OK;
 }
 
+static void work_free(struct vae_work *w);
+
 void ls_vae_free(ls_vae *m)
 {
     if (!m) return;
+    work_free(m->work);
     free(m->params);
     free(m->grads);
     free(m->adam_m);
@@ -315,19 +323,18 @@ int ls_vae_sample(const ls_vae *m, int n, uint64_t seed, float *x, int threads, 
 
 /* ---- training ---------------------------------------------------------------- */
 
-typedef struct vae_work {
+struct vae_work {
     int B, R; /* batch rows, rows through the decoder (B + prior samples) */
     float *xb;
     float *enc[LS_VAE_MAX_HIDDEN], *mu, *lv, *eps, *z;
     float *dec[LS_VAE_MAX_HIDDEN], *out;
     float *g_out, *g_dec[LS_VAE_MAX_HIDDEN], *g_z, *g_mu, *g_lv, *g_enc[LS_VAE_MAX_HIDDEN];
     float *gram_ws, *block;
-    int *order;
     float *mem;
-} vae_work;
+};
+typedef struct vae_work vae_work;
 
-static int work_alloc(vae_work *w, const ls_vae *m, int B, int P, int n, int style_time,
-                      int style_ch)
+static int work_alloc(vae_work *w, const ls_vae *m, int B, int P, size_t gws)
 {
     const ls_vae_config *c = &m->cfg;
     int n_h = c->n_hidden, L = c->latent, D = c->input_dim, R = B + P;
@@ -335,18 +342,12 @@ static int work_alloc(vae_work *w, const ls_vae *m, int B, int P, int n, int sty
     size_t total = (size_t)B * D + 4 * (size_t)R * L + 2 * (size_t)R * D + BLOCK_FLOATS +
                    bias_room + 3 * (size_t)B * L;
     for (int i = 0; i < n_h; i++) total += 2 * (size_t)B * c->hidden[i] + 2 * (size_t)R * c->hidden[i];
-    size_t gws = style_time > 0 ? ls_gram_loss_ws(R, style_time, style_ch) : 0;
     total += gws;
     memset(w, 0, sizeof *w);
     w->B = B;
     w->R = R;
     w->mem = malloc(sizeof(float) * total);
-    w->order = malloc(sizeof(int) * (size_t)n);
-    if (!w->mem || !w->order) {
-        free(w->mem);
-        free(w->order);
-        return LS_ERR_NOMEM;
-    }
+    if (!w->mem) return LS_ERR_NOMEM;
     float *p = w->mem;
 #define TAKE(ptr, count) (ptr = p, p += (count))
     TAKE(w->xb, (size_t)B * D);
@@ -374,8 +375,28 @@ static int work_alloc(vae_work *w, const ls_vae *m, int B, int P, int n, int sty
 
 static void work_free(vae_work *w)
 {
-    free(w->mem);
-    free(w->order);
+    if (w) free(w->mem);
+    free(w);
+}
+
+/* The model's training buffers for batches of B rows plus P prior rows and
+ * a Gram workspace of gws floats (0 without style). */
+static vae_work *get_work(ls_vae *m, int B, int P, size_t gws)
+{
+    if (m->work && m->work_B == B && m->work_P == P && m->work_gws >= gws) return m->work;
+    work_free(m->work);
+    m->work = NULL;
+    vae_work *w = malloc(sizeof *w);
+    if (!w) return NULL;
+    if (work_alloc(w, m, B, P, gws)) {
+        free(w);
+        return NULL;
+    }
+    m->work = w;
+    m->work_B = B;
+    m->work_P = P;
+    m->work_gws = gws;
+    return w;
 }
 
 /* How a layer's parameter gradient is consumed. */
@@ -656,9 +677,14 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
     int P = style ? style->prior_samples : 0;
     if (history)
         for (int i = 0; i < 4 * tc->epochs; i++) history[i] = NAN;
-    vae_work w;
-    if (work_alloc(&w, m, B, P, n, style ? style->time : 0, style ? style->channels : 0))
+    size_t gws = style ? ls_gram_loss_ws(B + P, style->time, style->channels) : 0;
+    vae_work *wp = get_work(m, B, P, gws);
+    int *order = malloc(sizeof(int) * (size_t)n);
+    if (!wp || !order) {
+        free(order);
         return ls_error_set(err, LS_ERR_NOMEM, "ls_vae_train: cannot allocate working buffers");
+    }
+    vae_work w = *wp;
     ls_set_threads(tc->threads);
     /* a fresh optimiser per call */
     memset(m->adam_m, 0, sizeof(float) * m->n_params);
@@ -666,16 +692,16 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
     ls_adam opt = {tc->learning_rate, tc->beta1, tc->beta2, tc->eps, 0};
     ls_rng r;
     ls_rng_seed(&r, tc->seed);
-    for (int i = 0; i < n; i++) w.order[i] = i;
+    for (int i = 0; i < n; i++) order[i] = i;
     int steps = (n + B - 1) / B, n_losses = style ? 4 : 3;
     long t = 0;
     rc = LS_OK;
     for (int e = 0; e < tc->epochs && rc == LS_OK; e++) {
-        ls_rng_shuffle(&r, w.order, n);
+        ls_rng_shuffle(&r, order, n);
         double sum[4] = {0, 0, 0, 0};
         for (int s = 0; s < steps; s++) {
             int r0 = s * B, bsz = n - r0 < B ? n - r0 : B;
-            ls_gather_rows(w.xb, x, w.order + r0, bsz, (size_t)D);
+            ls_gather_rows(w.xb, x, order + r0, bsz, (size_t)D);
             step_losses sl = batch_forward(m, &w, bsz, P, style, &r, NULL);
             if (!isfinite((float)sl.total)) {
                 rc = ls_error_set(err, LS_ERR_NUMERIC,
@@ -713,7 +739,7 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
         if (progress && progress(user, e, steps, steps, mean, n_losses))
             rc = ls_error_set(err, LS_ERR_CANCELLED, "ls_vae_train: cancelled after epoch %d", e);
     }
-    work_free(&w);
+    free(order);
     return rc;
 }
 
@@ -723,9 +749,10 @@ double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
                         const ls_style_target *style, float *grads)
 {
     int P = style ? style->prior_samples : 0, D = m->cfg.input_dim;
-    vae_work w;
-    if (work_alloc(&w, m, B, P, B, style ? style->time : 0, style ? style->channels : 0))
-        return NAN;
+    size_t gws = style ? ls_gram_loss_ws(B + P, style->time, style->channels) : 0;
+    vae_work *wp = get_work(m, B, P, gws);
+    if (!wp) return NAN;
+    vae_work w = *wp;
     memcpy(w.xb, x, sizeof(float) * (size_t)B * D);
     step_losses sl = batch_forward(m, &w, B, P, style, NULL, eps);
     double loss = sl.total;
@@ -741,7 +768,6 @@ double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
         }
         memcpy(grads, m->grads, sizeof(float) * m->n_params);
     }
-    work_free(&w);
     return loss;
 }
 
