@@ -23,7 +23,7 @@ import numpy as np
 
 from . import armature as arm
 from . import keys
-from .mathutil import compose_axis_rotations, quaternions_to_euler_xyz
+from .mathutil import channel_rotations_in_basis, compose_axis_rotations, rotate_vectors
 
 ROTATION_CHANNELS = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 POSITION_CHANNELS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -90,6 +90,68 @@ def set_scene_timing(scene: bpy.types.Scene, frame_time: float, n_frames: int, f
         scene.frame_end = end
 
 
+def channel_layout(channels: Sequence[Sequence[str]]) -> tuple[dict[str, list], dict[int, dict[int, int]]]:
+    """Where each joint's channels sit in a frame row: rotations grouped by their axis
+    order ``{axes: [(joint, [columns])...]}``, positions ``{joint: {axis: column}}``."""
+    rot: dict[str, list] = {}
+    pos: dict[int, dict[int, int]] = {}
+    col = 0
+    for j, chans in enumerate(channels):
+        axes, cols = "", []
+        for ch in chans:
+            if ch in ROTATION_CHANNELS:
+                axes += ROTATION_CHANNELS[ch]
+                cols.append(col)
+            elif ch in POSITION_CHANNELS:
+                pos.setdefault(j, {})[POSITION_CHANNELS[ch]] = col
+            col += 1
+        if axes:
+            rot.setdefault(axes, []).append((j, cols))
+    return rot, pos
+
+
+def basis_rotations(values: np.ndarray, layout: dict[str, list], left: np.ndarray, euler: bool = True,
+                    constant_tol: float = 1e-7) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Pose-bone rotations ``L R L^T`` of every joint with rotation channels, computed for
+    all joints of one axis order at once: ``{joint: (curves (F, 3|4), varies (3|4,))}``,
+    Euler XYZ angles (unwrapped) or sign-continuous quaternions.  A curve that stays
+    within ``constant_tol`` of its first value is marked constant."""
+    out: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for axes, members in layout.items():
+        joints = [j for j, _ in members]
+        cols = np.array([c for _, c in members])  # (G, k)
+        curves = channel_rotations_in_basis(axes, values[:, cols], left[joints], euler)
+        varies = np.abs(curves - curves[:1]).max(axis=0) > constant_tol if len(curves) else \
+            np.zeros(curves.shape[1:], dtype=bool)
+        for g, j in enumerate(joints):
+            out[j] = (curves[:, g], varies[g])
+    return out
+
+
+def basis_locations(values: np.ndarray, layout: dict[int, dict[int, int]], offsets: np.ndarray,
+                    left: np.ndarray, scale: float, tol: float) -> dict[int, np.ndarray]:
+    """Pose-bone locations ``L s (t - offset)`` (F, 3) of the joints whose position
+    channels move them off their OFFSET by more than ``tol`` (Blender units); channels
+    that restate the OFFSET (every non-root joint of many capture files) need no curve."""
+    out: dict[int, np.ndarray] = {}
+    if not layout or not len(values):
+        return out
+    joints = list(layout)
+    cols = [c for j in joints for c in layout[j].values()]
+    base = np.array([offsets[j, axis] for j in joints for axis in layout[j]], dtype=np.float32)
+    moved = np.abs(values[:, cols] - base).max(axis=0) * scale > tol  # one test for every channel
+    k = 0
+    for j in joints:
+        pos = layout[j]
+        if moved[k:k + len(pos)].any():
+            delta = np.zeros((len(values), 3))
+            for axis, c in pos.items():
+                delta[:, axis] = values[:, c] - offsets[j, axis]
+            out[j] = rotate_vectors(delta * scale, left[j][None])
+        k += len(pos)
+    return out
+
+
 def import_armature(motion, name: str | None = None, scale: float = 1.0, y_up: bool = True,
                     frame_start: int = 1, collection: bpy.types.Collection | None = None,
                     set_scene: bool = True, rotation_mode: str = 'XYZ') -> bpy.types.Object:
@@ -116,43 +178,26 @@ def import_armature(motion, name: str | None = None, scale: float = 1.0, y_up: b
     # and rotates the vector part by L; basis location  L s (t - offset)
     left = np.swapaxes(rb, 1, 2) @ conv  # (J,3,3)
     size = arm.skeleton_size(heads)
-    action = keys.new_action(obj, name)
     euler = rotation_mode != 'QUATERNION'
     values = np.asarray(motion.values)
     loc_tol = 1e-6 * size
-    col = 0
-    for j, (pb, chans) in enumerate(zip(obj.pose.bones, motion.channels)):
+    rot_layout, pos_layout = channel_layout(motion.channels)
+    rotations = basis_rotations(values, rot_layout, left, euler)
+    locations = basis_locations(values, pos_layout, offsets, left, scale, loc_tol)
+
+    writer = keys.KeyWriter(keys.new_action(obj, name), len(values), frame_start)
+    prop = ".rotation_euler" if euler else ".rotation_quaternion"
+    for j, pb in enumerate(obj.pose.bones):
         pb.rotation_mode = 'XYZ' if euler else 'QUATERNION'
         path = pb.path_from_id()
-        axes, rot_cols, pos = "", [], {}
-        for ch in chans:
-            if ch in ROTATION_CHANNELS:
-                axes += ROTATION_CHANNELS[ch]
-                rot_cols.append(col)
-            elif ch in POSITION_CHANNELS:
-                pos[POSITION_CHANNELS[ch]] = col
-            col += 1
-        if pos:
-            # position channels replace the OFFSET; skip the math when they restate it
-            delta = np.zeros((len(values), 3))
-            for axis, c in pos.items():
-                delta[:, axis] = values[:, c] - offsets[j, axis]
-            if float(np.abs(delta).max()) * scale > loc_tol:
-                loc = (delta * scale) @ left[j].T
-                keys.write_curves(action, [(path + ".location", i, pb.name, loc[:, i]) for i in range(3)],
-                                  frame_start, loc_tol)
-        if axes:
-            q = compose_axis_rotations(axes, values[:, rot_cols])
-            q[:, 1:] = q[:, 1:] @ left[j].T
-            if euler:
-                angles = quaternions_to_euler_xyz(q)
-                prop = ".rotation_euler"
-            else:
-                angles = keys.continuous_quaternions(q)
-                prop = ".rotation_quaternion"
-            # near-constant curves (within 1e-7 rad) get a single key
-            keys.write_curves(action, [(path + prop, i, pb.name, angles[:, i]) for i in range(angles.shape[1])],
-                              frame_start, 1e-7)
+        if j in locations:
+            loc = locations[j]
+            for i in range(3):
+                writer.write(path + ".location", i, loc[:, i], pb.name, loc_tol)
+        if j in rotations:
+            angles, varies = rotations[j]
+            for i in range(angles.shape[1]):
+                writer.write(path + prop, i, angles[:, i], pb.name, varies=bool(varies[i]))
     obj["locostyle_source"] = str(getattr(motion, "path", "") or "")
     obj["locostyle_scale"] = float(scale)
     if set_scene:

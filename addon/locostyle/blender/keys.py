@@ -64,6 +64,56 @@ def write_curves(action: bpy.types.Action, curves: Iterable[tuple[str, int, str,
     return total
 
 
+class KeyWriter:
+    """Writes many F-Curves that share one frame range ``frame_start .. frame_start+n-1``
+    with one linear key per frame, or one key for a curve that stays within
+    ``constant_tol`` of its first value (it evaluates identically at every frame).
+
+    The (n, 2) key buffer and the interpolation buffer are allocated once and reused by
+    every curve, so the per-curve work is one ``keyframe_points.add`` and four
+    ``foreach_set`` calls on memory that is already mapped.
+    """
+
+    def __init__(self, action: bpy.types.Action, n_frames: int, frame_start: float = 1.0):
+        self.action = action
+        self.n = int(n_frames)
+        self.co = np.empty((self.n, 2), dtype=np.float32)
+        self.co[:, 0] = frame_start + np.arange(self.n, dtype=np.float32)
+        self.flat = self.co.ravel()
+        self.linear = np.full(self.n, LINEAR, dtype=np.int8)
+        self.keys = 0
+
+    def write(self, data_path: str, index: int, values: np.ndarray, group: str = "",
+              constant_tol: float = 0.0, varies: bool | None = None) -> bpy.types.FCurve:
+        """One curve from ``values`` (n,), any dtype and stride.  ``varies`` (when the
+        caller already knows) skips the constancy test."""
+        fcurve = self.action.fcurves.new(data_path, index=index, action_group=group)
+        if varies is None:
+            varies = self.n > 1 and float(np.abs(values - values[0]).max()) > constant_tol
+        points = fcurve.keyframe_points
+        if not varies:
+            points.add(1)
+            key = self.co[:1].copy()
+            key[0, 1] = values[0]
+            flat = key.ravel()
+            points.foreach_set("co", flat)
+            points.foreach_set("interpolation", self.linear[:1])
+            points.foreach_set("handle_left", flat)
+            points.foreach_set("handle_right", flat)
+            self.keys += 1
+            return fcurve
+        self.co[:, 1] = values
+        points.add(self.n)
+        points.foreach_set("co", self.flat)
+        points.foreach_set("interpolation", self.linear)
+        # linear keys in frame order need neither the sort nor the automatic handles of
+        # fcurve.update(); handles on the key itself keep the curve well formed
+        points.foreach_set("handle_left", self.flat)
+        points.foreach_set("handle_right", self.flat)
+        self.keys += self.n
+        return fcurve
+
+
 def continuous_quaternions(quats: np.ndarray) -> np.ndarray:
     """Flip signs along the time axis (axis 0) so consecutive quaternions stay in the
     same hemisphere, which keeps interpolation between keys short."""

@@ -94,8 +94,11 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def compose_axis_rotations(axes: str, degrees: np.ndarray) -> np.ndarray:
-    """(N, 4) quaternions of R = R_axes[0] R_axes[1] ... for ``degrees`` (N, len(axes))."""
-    half = np.radians(np.asarray(degrees, dtype=np.float64)) * 0.5
+    """(..., 4) quaternions of R = R_axes[0] R_axes[1] ... for ``degrees`` (..., len(axes)):
+    any leading shape (frames, or frames x joints) is converted in one vectorised pass."""
+    degrees = np.asarray(degrees)
+    lead = degrees.shape[:-1]
+    half = np.radians(degrees.reshape(-1, degrees.shape[-1]), dtype=np.float64) * 0.5
     c, s = np.cos(half), np.sin(half)
     w = c[:, 0].copy()
     v = np.zeros((len(half), 3))
@@ -111,7 +114,48 @@ def compose_axis_rotations(axes: str, degrees: np.ndarray) -> np.ndarray:
         v[:, j] = ck * vj + sk * vl   # (v x e_i)_j = v_l
         v[:, l] = ck * vl - sk * vj   # (v x e_i)_l = -v_j
         w = nw
-    return np.concatenate([w[:, None], v], axis=1)
+    out = np.empty((len(half), 4))
+    out[:, 0] = w
+    out[:, 1:] = v
+    return out.reshape(lead + (4,))
+
+
+def rotate_vectors(vectors: np.ndarray, matrices: np.ndarray) -> np.ndarray:
+    """``matrices[g] @ vectors[..., g, :]`` for (..., G, 3) vectors and (G, 3, 3) matrices,
+    written out (nine multiply-adds on whole arrays instead of a loop of tiny products)."""
+    x, y, z = vectors[..., 0], vectors[..., 1], vectors[..., 2]
+    out = np.empty(np.broadcast_shapes(vectors.shape, matrices.shape[:-1]))
+    for i in range(3):
+        out[..., i] = matrices[:, i, 0] * x + matrices[:, i, 1] * y + matrices[:, i, 2] * z
+    return out
+
+
+def channel_rotations_in_basis(axes: str, degrees: np.ndarray, left: np.ndarray, euler: bool = True,
+                               chunk: int = 2048) -> np.ndarray:
+    """Rotation channels (F, G, len(axes)) in degrees of G joints sharing one axis order,
+    composed (R = R_axes[0] R_axes[1] ...) and conjugated into another basis per joint,
+    ``L R L^T`` with ``left`` = L (G, 3, 3) orthonormal: returns Euler XYZ angles
+    (F, G, 3), radians, unwrapped along the frames, or quaternions (F, G, 4) with
+    continuous signs.  Frames are processed in chunks so the temporaries stay small
+    and are reused (on this machine first touches of fresh memory cost more than the
+    arithmetic)."""
+    n = degrees.shape[0]
+    out = np.empty((n, degrees.shape[1], 3 if euler else 4))
+    for a in range(0, n, chunk):
+        q = compose_axis_rotations(axes, degrees[a:a + chunk])
+        # L R L^T as quaternions: w unchanged, vector part rotated by L
+        q[..., 1:] = rotate_vectors(q[..., 1:], left)
+        out[a:a + chunk] = quaternions_to_euler_xyz(q, unwrap=False) if euler else q
+    if n > 1:
+        if euler:
+            unwrap_in_place(out[..., 0])
+            unwrap_in_place(out[..., 2])
+        else:
+            # flip signs so consecutive quaternions stay in one hemisphere
+            dots = np.sum(out[1:] * out[:-1], axis=-1)
+            flips = np.cumsum(dots < 0, axis=0) % 2 == 1
+            out[1:][flips] *= -1.0
+    return out
 
 
 def axis_quaternions(axis: str, degrees: np.ndarray) -> np.ndarray:
@@ -119,9 +163,9 @@ def axis_quaternions(axis: str, degrees: np.ndarray) -> np.ndarray:
     return compose_axis_rotations(axis, np.asarray(degrees)[:, None])
 
 
-def quaternions_to_euler_xyz(q: np.ndarray) -> np.ndarray:
+def quaternions_to_euler_xyz(q: np.ndarray, unwrap: bool = True) -> np.ndarray:
     """(..., 4) unit quaternions to Blender 'XYZ' Euler angles (radians, R = Rz Ry Rx),
-    unwrapped along axis 0 so consecutive frames stay close."""
+    unwrapped along axis 0 so consecutive frames stay close (unless ``unwrap`` is False)."""
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     m20 = 2 * (x * z - w * y)
     m21 = 2 * (y * z + w * x)
@@ -139,7 +183,7 @@ def quaternions_to_euler_xyz(q: np.ndarray) -> np.ndarray:
         m11 = 1 - 2 * (x * x + z * z)
         eul[..., 0] = np.where(lock, 0.0, eul[..., 0])
         eul[..., 2] = np.where(lock, np.arctan2(-m01, m11), eul[..., 2])
-    if eul.ndim >= 2 and len(eul) > 1:
+    if unwrap and eul.ndim >= 2 and len(eul) > 1:
         unwrap_in_place(eul[..., 0])
         unwrap_in_place(eul[..., 2])
     return eul
