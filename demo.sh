@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # LocoStyle's main job on a fresh Debian 12 machine, in one command:
-#   bash demo.sh            (options: --quick, --out DIR, --count N, --no-video)
+#   bash demo.sh            (options: --quick, --out DIR, --count N, --no-video, --threads N)
 # 1. installs the Debian packages it needs when run as root (otherwise prints the one
 #    sudo line to run and stops); 2. builds the native module (reused when up to date);
 # 3. runs demo/main.py: bundled samples -> small style library (neutral + old, proud,

@@ -178,7 +178,8 @@ def build_library(cfg: dict, samples: list, out: Path) -> Path:
         say(f"library: training on {len(neutral_files)} neutral walks "
             f"(preset {cfg['preset']}) ...")
         cmd = [PY, "-m", "locostyle", "train", "--data", *neutral_files, "--style-filter", "",
-               "--preset", cfg["preset"], "--seed", "0", "--out", work / ".partial_neutral.lsl"]
+               "--preset", cfg["preset"], "--seed", "0", "--threads", str(cfg["threads"]),
+               "--out", work / ".partial_neutral.lsl"]
         if cfg["epochs_ae"]:
             cmd += ["--epochs-ae", str(cfg["epochs_ae"])]
         if cfg["epochs_vae"]:
@@ -204,7 +205,7 @@ def build_library(cfg: dict, samples: list, out: Path) -> Path:
         examples = [p for p in samples if f"_{style}_" in p.name]
         say(f"library: adding style '{style}' from {len(examples)} example clips ...")
         cmd = [PY, "-m", "locostyle", "add-style", styled, "--name", style,
-               "--examples", *examples]
+               "--threads", str(cfg["threads"]), "--examples", *examples]
         if cfg["epochs_style"]:
             cmd += ["--epochs", str(cfg["epochs_style"])]
         t = time.perf_counter()
@@ -251,10 +252,14 @@ def main(argv=None) -> int:
                     help="tiny training, 6 characters, small render (the test suite's demo)")
     ap.add_argument("--count", type=int, help="characters in the crowd (default 12)")
     ap.add_argument("--no-video", action="store_true", help="skip the video")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="BLAS threads for training (default 1; 2 helps only on idle cores; "
+                         "the library is the same for any count)")
     args = ap.parse_args(argv)
     cfg = dict(QUICK if args.quick else FULL)
     if args.count:
         cfg["count"] = args.count
+    cfg["threads"] = max(1, args.threads)
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     LOGS = out / "logs"
