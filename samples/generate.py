@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -630,7 +629,6 @@ def synthesise(g: Gait, seed: int) -> Walk:
     strike_t = [s[0] for s in plan.strikes]
     phase0 = 0.0 if plan.strikes[0][1] == 0 else math.pi
     phases = [phase0 + math.pi * i for i in range(len(strike_t))]
-    first_swing = plan.strikes[0][0] - plan.first_lift
     knots_t = [plan.first_lift - 0.45, plan.first_lift - 0.05] + strike_t
     knots_p = [phases[0] - math.pi, phases[0] - 0.55 * math.pi] + phases
     theta = np.interp(t, knots_t, knots_p)
@@ -740,13 +738,12 @@ def synthesise(g: Gait, seed: int) -> Walk:
         r_sh = mul(rot_y(np.full(n, -sign * deg(g.shoulder_forward) * 0.5)),
                    rot_z(np.full(n, sign * deg(g.shoulder_raise))))
         lower = deg(90.0 - g.arm_abduction)
-        r_ua = mul(rot_x(-flex), rot_z(np.full(n, -sign * lower)),
-                   rot_x(np.full(n, sign * 0.0)))
+        r_ua = rot_x(-flex) @ rot_z(np.full(n, -sign * lower))
         # undo the clavicle protraction's effect on the arm direction partly
         r_ua = rot_y(np.full(n, sign * deg(g.shoulder_forward) * 0.3)) @ r_ua
         elbow = deg(g.elbow_bend) + g.elbow_swing * np.maximum(swing, 0.0)
         r_la = rot_y(-sign * elbow)
-        r_hand = mul(rot_y(np.full(n, -sign * deg(8.0))), rot_x(np.full(n, sign * 0.0)))
+        r_hand = rot_y(np.full(n, -sign * deg(8.0)))
         rot[names[0]], rot[names[1]], rot[names[2]], rot[names[3]] = r_sh, r_ua, r_la, r_hand
 
     rot.update(leg_rot)
