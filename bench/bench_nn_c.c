@@ -311,8 +311,10 @@ static void bench_warmstart(const char *pn, int nn, const char *ps, int ns, int 
     printf("neutral VAE (%d epochs): samples' relative Gram distance to style %.3f\n", tc.epochs,
            gram_distance(neutral, target, 500));
     ls_style_target st = {target, 30, 256, 200.0f, 0};
-    const char *as = getenv("ALPHA");
+    const char *as = getenv("ALPHA"), *ps = getenv("PRIOR");
     if (as) st.alpha = (float)atof(as);
+    if (ps) st.prior_samples = atoi(ps);
+    printf("style loss on the posterior z plus %d prior samples per batch\n", st.prior_samples);
     die(ls_vae_copy_params(warm, neutral, &err), &err);
     tc.epochs = epochs;
     float *hw = malloc(sizeof(float) * 4 * epochs), *hs = malloc(sizeof(float) * 4 * epochs);
@@ -345,6 +347,7 @@ static void bench_warmstart(const char *pn, int nn, const char *ps, int ns, int 
 
 int main(int argc, char **argv)
 {
+    setvbuf(stdout, NULL, _IOLBF, 0);
     const char *what = argc > 1 ? argv[1] : "all";
     int b = argc > 2 ? atoi(argv[2]) : 0;
     printf("threads %d\n", threads());
