@@ -311,9 +311,9 @@ static void bench_warmstart(const char *pn, int nn, const char *ps, int ns, int 
     printf("neutral VAE (%d epochs): samples' relative Gram distance to style %.3f\n", tc.epochs,
            gram_distance(neutral, target, 500));
     ls_style_target st = {target, 30, 256, 200.0f, 0};
-    const char *as = getenv("ALPHA"), *ps = getenv("PRIOR");
+    const char *as = getenv("ALPHA"), *prior = getenv("PRIOR");
     if (as) st.alpha = (float)atof(as);
-    if (ps) st.prior_samples = atoi(ps);
+    if (prior) st.prior_samples = atoi(prior);
     printf("style loss on the posterior z plus %d prior samples per batch\n", st.prior_samples);
     die(ls_vae_copy_params(warm, neutral, &err), &err);
     tc.epochs = epochs;
