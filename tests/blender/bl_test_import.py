@@ -55,6 +55,31 @@ def test_written_bvh_with_odd_channel_orders():
     _check_heads(obj, back, 0.01)
 
 
+def test_quaternion_keys_and_sampled_keys_match_fk():
+    """The other two key layouts give the same pose: quaternion curves, and Euler curves
+    stored as sampled points (one value per frame, no keyframes)."""
+    blutil.enable_addon()
+    motion = blutil.test_skeleton_motion(40, seed=3)
+    path = blutil.temp_dir() / "layouts.bvh"
+    bvh.write(path, motion)
+    back = bvh.read(path)
+    assert bpy.ops.locostyle.import_bvh(filepath=str(path), units='CM', rotation_mode='QUATERNION') == {'FINISHED'}
+    obj = bpy.data.objects["layouts"]
+    fc = obj.animation_data.action.fcurves.find('pose.bones["spine"].rotation_quaternion', index=0)
+    assert fc is not None and len(fc.keyframe_points) == 40
+    _check_heads(obj, back, 0.01)
+    bpy.data.objects.remove(obj)
+    assert bpy.ops.locostyle.import_bvh(filepath=str(path), units='CM', keys='SAMPLES') == {'FINISHED'}
+    obj = bpy.data.objects["layouts"]
+    fc = obj.animation_data.action.fcurves.find('pose.bones["spine"].rotation_euler', index=1)
+    assert len(fc.keyframe_points) == 0 and len(fc.sampled_points) == 40
+    assert fc.sampled_points[0].co[0] == 1.0 and fc.sampled_points[39].co[0] == 40.0
+    # between two frames a sampled curve interpolates linearly, like linear keys
+    a, b = fc.evaluate(7.0), fc.evaluate(8.0)
+    assert abs(fc.evaluate(7.5) - 0.5 * (a + b)) < 1e-6
+    _check_heads(obj, back, 0.01)
+
+
 def test_real_capture_matches_fk():
     folder = blutil.require_mocap()
     path = sorted(folder.glob("dataset-2_walk_normal_*.bvh"))[0]

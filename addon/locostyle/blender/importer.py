@@ -154,12 +154,14 @@ def basis_locations(values: np.ndarray, layout: dict[int, dict[int, int]], offse
 
 def import_armature(motion, name: str | None = None, scale: float = 1.0, y_up: bool = True,
                     frame_start: int = 1, collection: bpy.types.Collection | None = None,
-                    set_scene: bool = True, rotation_mode: str = 'XYZ') -> bpy.types.Object:
+                    set_scene: bool = True, rotation_mode: str = 'XYZ', samples: bool = False) -> bpy.types.Object:
     """Build an animated armature from a ``locostyle.bvh.Motion``.
 
     ``scale`` multiplies file units (0.01 for centimetres to metres); ``y_up`` converts
     the file's Y-up axes to Blender's Z up.  ``rotation_mode`` 'XYZ' keys Euler angles
     (three curves per bone, like Blender's own importer) or 'QUATERNION' (four).
+    ``samples`` stores the varying curves as sampled points instead of keyframes (same
+    values and evaluation, six times less memory; see ``keys.KeyWriter``).
     Returns the armature object.
     """
     name = name or Path(getattr(motion, "path", "") or "bvh").stem or "bvh"
@@ -185,7 +187,7 @@ def import_armature(motion, name: str | None = None, scale: float = 1.0, y_up: b
     rotations = basis_rotations(values, rot_layout, left, euler)
     locations = basis_locations(values, pos_layout, offsets, left, scale, loc_tol)
 
-    writer = keys.KeyWriter(keys.new_action(obj, name), len(values), frame_start)
+    writer = keys.KeyWriter(keys.new_action(obj, name), len(values), frame_start, samples=samples)
     prop = ".rotation_euler" if euler else ".rotation_quaternion"
     for j, pb in enumerate(obj.pose.bones):
         pb.rotation_mode = 'XYZ' if euler else 'QUATERNION'

@@ -72,10 +72,19 @@ class KeyWriter:
     The (n, 2) key buffer and the interpolation buffer are allocated once and reused by
     every curve, so the per-curve work is one ``keyframe_points.add`` and four
     ``foreach_set`` calls on memory that is already mapped.
+
+    ``samples=True`` stores a varying curve as sampled points (``FCurve.sampled_points``,
+    what Graph Editor > Key > Bake makes) instead of keyframes: one value per frame,
+    evaluated exactly like linear keys (linear between frames, constant outside), in 12
+    bytes per frame instead of 72, so about six times less memory to write and for the
+    depsgraph to copy.  They are not editable point by point until converted back to
+    keys (Graph Editor > Key > Un-Bake).  Constant curves keep their single keyframe.
     """
 
-    def __init__(self, action: bpy.types.Action, n_frames: int, frame_start: float = 1.0):
+    def __init__(self, action: bpy.types.Action, n_frames: int, frame_start: int = 1, samples: bool = False):
         self.action = action
+        self.samples = bool(samples)
+        self.frame_start = int(frame_start)
         self.n = int(n_frames)
         self.co = np.empty((self.n, 2), dtype=np.float32)
         self.co[:, 0] = frame_start + np.arange(self.n, dtype=np.float32)
@@ -103,6 +112,13 @@ class KeyWriter:
             self.keys += 1
             return fcurve
         self.co[:, 1] = values
+        if self.samples:
+            points.add(1)
+            points.foreach_set("co", self.flat[:2])
+            fcurve.convert_to_samples(self.frame_start, self.frame_start + self.n)
+            fcurve.sampled_points.foreach_set("co", self.flat)
+            self.keys += self.n
+            return fcurve
         points.add(self.n)
         points.foreach_set("co", self.flat)
         points.foreach_set("interpolation", self.linear)

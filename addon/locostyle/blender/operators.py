@@ -88,6 +88,10 @@ class LOCOSTYLE_OT_import_bvh(bpy.types.Operator, ImportHelper):
     rotation_mode: EnumProperty(name="Rotation", items=[('XYZ', "Euler XYZ", "Three curves per bone"),
                                                         ('QUATERNION', "Quaternion", "Four curves per bone")],
                                 default='XYZ')
+    keys: EnumProperty(name="Keys", items=[('KEYFRAMES', "Keyframes", "One linear keyframe per frame (editable)"),
+                                           ('SAMPLES', "Samples", "Sampled points: the same values, six times "
+                                            "less memory, faster; Graph Editor > Key > Un-Bake makes keyframes")],
+                       default='KEYFRAMES')
     whole_folder: BoolProperty(name="Whole folder", default=False, description="Import every .bvh of the folder")
     spacing: FloatProperty(name="Spacing", default=0.0, min=0.0, description="Spread folder imports along X")
     frame_start: IntProperty(name="Start frame", default=1)
@@ -124,7 +128,8 @@ class LOCOSTYLE_OT_import_bvh(bpy.types.Operator, ImportHelper):
             if self.import_as == 'EMPTIES':
                 obj = importer.import_empties(motion, **options)
             else:
-                obj = importer.import_armature(motion, rotation_mode=self.rotation_mode, **options)
+                obj = importer.import_armature(motion, rotation_mode=self.rotation_mode,
+                                               samples=self.keys == 'SAMPLES', **options)
             obj.location.x += k * self.spacing
             imported.append(obj)
             longest, frame_time = max(longest, motion.n_frames), frame_time or motion.frame_time
