@@ -11,13 +11,25 @@
  *
  * Speed (this is the hot path of the project):
  *  - the first encoder layer's input gradient is never computed;
- *  - Adam is fused into the backward pass: each layer's weight gradient is
- *    computed one cache-sized block at a time into a small workspace and
- *    that block of weights is updated at once, so the 2 x 7680 x 512 weight
- *    gradients never travel to memory (only when grad_clip > 0, which needs
- *    the global norm first, is the whole gradient stored);
+ *  - the backward pass runs in two stages.  Stage 1 computes every layer's
+ *    activation gradient with this step's weights and checks that all
+ *    weight gradients are certainly finite (a cheap bound, param_grads_safe).
+ *    Stage 2 fuses Adam into the weight gradients: each layer's gradient is
+ *    computed one cache-sized block (1 MB) at a time into a small workspace
+ *    and that block of weights, m and v is updated at once, so the
+ *    2 x 7680 x 512 weight gradients never travel to memory (measured +20-25%
+ *    over storing the gradient and running Adam after).  With grad_clip > 0
+ *    (the global norm is needed first) or when the bound fails, the whole
+ *    gradient is stored, checked and then applied, so a bad step never
+ *    touches the weights;
  *  - the style loss works from y T (one GEMM over the whole batch) and the
- *    small time x time matrices y y^T (ssyrk), see ls_gram_loss. */
+ *    small time x time matrices y y^T (ssyrk), see ls_gram_loss: 4.6 instead
+ *    of 11.8 MFLOP per sample for the direct Gram and its gradient;
+ *  - working buffers are kept with the model between calls.
+ * Where the time goes (CVAE, batch 32, 1 thread): the five 7680 x 512 GEMMs
+ * with 32 rows run at 65-80 GFLOP/s (OpenBLAS packs the whole weight matrix
+ * for each; about 2/3 of the step) and Adam is memory-bound (p, m and v of
+ * 8.2 M parameters read and written: ~200 MB, about 1/5 of the step). */
 #include "ls_nn.h"
 #include "nn_convae.h"
 #include "nn_layers.h"
