@@ -301,6 +301,22 @@ static void test_cvae_moves_gram_toward_target(void)
         d1 += (g1[i] - target[i]) * (g1[i] - target[i]);
     }
     CHECK(d1 < 0.5 * d0);
+    /* CVAE: the fused path and the stored-gradient path give the same weights */
+    ls_vae *f1 = NULL, *f2 = NULL;
+    CHECK(ls_vae_create(&f1, &c, 4, &err) == LS_OK);
+    CHECK(ls_vae_create(&f2, &c, 4, &err) == LS_OK);
+    if (f1 && f2) {
+        tc.epochs = 3;
+        CHECK(ls_vae_train(f1, x, n, &st, &tc, NULL, NULL, NULL, &err) == LS_OK);
+        tc.grad_clip = 1e30f;
+        CHECK(ls_vae_train(f2, x, n, &st, &tc, NULL, NULL, NULL, &err) == LS_OK);
+        double md = 0;
+        for (size_t i = 0; i < ls_vae_num_params(f1); i++)
+            md = fmax(md, fabs(ls_vae_params(f1)[i] - ls_vae_params(f2)[i]));
+        CHECK(md < 1e-4);
+    }
+    ls_vae_free(f1);
+    ls_vae_free(f2);
     free(x);
     ls_vae_free(neutral);
     ls_vae_free(styled);
