@@ -154,6 +154,22 @@ static void test_vae_training_lowers_loss_and_repeats(void)
     /* same seed, same data: identical parameters */
     CHECK(ls_vae_train(b, x, n, NULL, &tc, NULL, NULL, NULL, &err) == LS_OK);
     CHECK(memcmp(ls_vae_params(a), ls_vae_params(b), sizeof(float) * ls_vae_num_params(a)) == 0);
+    /* training again from the same weights, with the buffers kept from the
+     * last call, repeats exactly */
+    {
+        size_t np = ls_vae_num_params(b);
+        float *p0 = malloc(sizeof(float) * np), *p1 = malloc(sizeof(float) * np);
+        memcpy(p0, ls_vae_params(b), sizeof(float) * np);
+        tc.epochs = 2;
+        CHECK(ls_vae_train(b, x, n, NULL, &tc, NULL, NULL, NULL, &err) == LS_OK);
+        memcpy(p1, ls_vae_params(b), sizeof(float) * np);
+        memcpy(ls_vae_params(b), p0, sizeof(float) * np);
+        CHECK(ls_vae_train(b, x, n, NULL, &tc, NULL, NULL, NULL, &err) == LS_OK);
+        CHECK(memcmp(p1, ls_vae_params(b), sizeof(float) * np) == 0);
+        memcpy(ls_vae_params(b), p0, sizeof(float) * np);
+        tc.epochs = 40;
+        free(p0), free(p1);
+    }
     /* another training seed gives other parameters */
     ls_vae *d = NULL;
     CHECK(ls_vae_create(&d, &c, 1, &err) == LS_OK);
@@ -466,6 +482,20 @@ static void test_convae_training(void)
     CHECK(ls_convae_train(b, x, n, &tc, NULL, NULL, NULL, &err) == LS_OK);
     size_t np = ls_convae_num_params(a);
     CHECK(memcmp(ls_convae_params(a), ls_convae_params(b), sizeof(float) * np) == 0);
+    /* training again from the same weights, with the buffers kept from the
+     * last call, repeats exactly */
+    {
+        float *p0 = malloc(sizeof(float) * np), *p1 = malloc(sizeof(float) * np);
+        memcpy(p0, ls_convae_params(b), sizeof(float) * np);
+        tc.epochs = 2;
+        CHECK(ls_convae_train(b, x, n, &tc, NULL, NULL, NULL, &err) == LS_OK);
+        memcpy(p1, ls_convae_params(b), sizeof(float) * np);
+        memcpy(ls_convae_params(b), p0, sizeof(float) * np);
+        CHECK(ls_convae_train(b, x, n, &tc, NULL, NULL, NULL, &err) == LS_OK);
+        CHECK(memcmp(p1, ls_convae_params(b), sizeof(float) * np) == 0);
+        tc.epochs = 30;
+        free(p0), free(p1);
+    }
     /* cancel keeps the weights of the last completed step */
     float *copy = malloc(sizeof(float) * np);
     recorder rc2 = {0, 0, 4, np, ls_convae_params(a), copy, {0}, 0};
