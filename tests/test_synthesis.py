@@ -137,3 +137,21 @@ def test_export_of_real_capture_is_exact(mocap_dir):
     skel = __import__("locostyle.library", fromlist=["x"]).default_skeleton(pose.rest_offsets(pos))
     rep = export.fit_report(pos, skel)
     assert rep["max_m"] < 1e-3
+
+
+def test_evaluation_measures_on_known_inputs(lib):
+    from locostyle import evaluate
+    g = synthesis.generate_motion(lib, steps=5, seed=0)
+    same = {"walk_leftStance": np.repeat(np.ones((1, 60, 63), np.float32), 3, axis=0)}
+    assert evaluate.diversity_cm(same) == 0.0
+    spread = {"walk_leftStance": np.stack([np.zeros((60, 63)), np.full((60, 63), 0.01)]).astype(np.float32)}
+    assert evaluate.diversity_cm(spread) == pytest.approx(100 * 0.01 * np.sqrt(3), rel=1e-5)
+    G = evaluate.gram_features([(g.positions, g.frame_time)], lib)
+    assert evaluate.gram_distance(G, G) == 0.0
+    assert evaluate.gram_distance(2 * G, G) == pytest.approx(1.0)
+    motion = export.positions_to_motion(g.positions, lib.skeleton, g.frame_time)
+    rigid = motion.positions()[:, :21] * 0.01
+    assert evaluate.bone_length_std_cm(rigid) < 1e-3
+    assert evaluate.bone_length_std_cm(g.positions) > evaluate.bone_length_std_cm(rigid)
+    still = np.repeat(g.positions[:1], 30, axis=0)
+    assert evaluate.foot_sliding_cm_s(still, g.frame_time) == 0.0
