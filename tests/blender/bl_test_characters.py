@@ -131,6 +131,81 @@ def test_crowd_along_curve_with_style_mix():
     assert x1 - x0 > 0.3
 
 
+def _lane(points, offset):
+    """A Blender-space polyline (N, 3) shifted sideways on the ground by ``offset``
+    (positive to the left of travel), the mitre way, computed independently of crowd.py."""
+    p = np.asarray(points, dtype=np.float64)[:, :2]
+    d = np.diff(p, axis=0)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    left = np.stack([-d[:, 1], d[:, 0]], axis=1)
+    out = [p[0] + offset * left[0]]
+    for k in range(1, len(p) - 1):
+        n = left[k - 1] + left[k]
+        n /= np.linalg.norm(n)
+        out.append(p[k] + n * offset / float(np.dot(n, left[k])))
+    out.append(p[-1] + offset * left[-1])
+    return np.array(out)
+
+
+def _distance_to_polyline(q, poly):
+    """Distances of points q (K, 2) to a polyline (N, 2)."""
+    a, b = poly[:-1][None], poly[1:][None]
+    ab = b - a
+    t = np.clip(np.sum((q[:, None] - a) * ab, -1) / np.sum(ab * ab, -1), 0.0, 1.0)
+    return np.linalg.norm(q[:, None] - (a + t[..., None] * ab), axis=-1).min(axis=1)
+
+
+def test_crowd_walks_along_curve_with_library():
+    """A tiny library's characters walk along a curve built here, each on its own lane
+    (a sideways copy of the path): every baked hips position stays within 0.75 m of its
+    lane and the walk ends within 2 m of the end of the 11 m lane (the tiny library's walks
+    barely turn, so the curve bends gently; it runs diagonally, so a wrong axis or sign
+    in the Z-up -> Y-up conversion would put the walkers metres away)."""
+    path = blutil.train_tiny_library()
+    blutil.enable_addon()
+    pts = [(1.0, 2.0, 0.0), (5.0, 5.0, 0.0), (9.0, 7.5, 0.0)]
+    curve_data = bpy.data.curves.new("walkway", 'CURVE')
+    curve_data.dimensions = '3D'
+    spline = curve_data.splines.new('POLY')
+    spline.points.add(len(pts) - 1)
+    for p, co in zip(spline.points, pts):
+        p.co = (*co, 1.0)
+    curve = bpy.data.objects.new("walkway", curve_data)
+    bpy.context.scene.collection.objects.link(curve)
+    import locostyle.blender as lsb
+
+    spacing = 1.2
+    rigs = lsb.generate(library=str(path), style={"neutral": 1.0, "proud": 1.0}, count=3, layout="CURVE",
+                        curve=curve, spacing=spacing, seed=4, variation=0.1, body=False, bake=True,
+                        remove_drivers=True)
+    assert len(rigs) == 3
+    scene = bpy.context.scene
+    report = []
+    for k, obj in enumerate(rigs):
+        lane = _lane(pts, (k - 1) * spacing)
+        others = [_lane(pts, (j - 1) * spacing) for j in range(3) if j != k]
+        first, last = (int(f) for f in obj.animation_data.action.frame_range)
+        track = []
+        for f in range(first, last + 1, 3):
+            scene.frame_set(f)
+            track.append(tuple(obj.matrix_world @ obj.pose.bones["Hips"].head)[:2])
+        scene.frame_set(last)
+        end = np.array(tuple(obj.matrix_world @ obj.pose.bones["Hips"].head)[:2])
+        track = np.array(track + [tuple(end)])
+        d = _distance_to_polyline(track, lane)
+        end_gap = float(np.linalg.norm(end - lane[-1]))
+        report.append((round(float(d.max()), 3), round(end_gap, 3)))
+        assert np.linalg.norm(track[0] - lane[0]) < 0.05, report  # starts on its lane's start
+        assert d.max() < 0.75, report
+        # the core picks the number of steps from typical strides: the tiny library's
+        # walks stop about 1.5 m short of an 11 m path
+        assert end_gap < 2.0, report
+        # on its own lane, not a neighbour's
+        assert all(d.mean() < _distance_to_polyline(track, o).mean() for o in others), report
+        assert len(track) * 3 > 200  # about 11 m of walking, not a few steps
+    print("lane distances (max, end):", report)
+
+
 def _mixamo_armature(positions):
     """A Mixamo-named armature in a T-pose with the motion's bone lengths, an extra
     unmapped spine bone, and Blender's default rolls."""

@@ -89,7 +89,7 @@ def import_bvh(path: str, as_empties: bool = False, scale: float = 0.01, **kwarg
 def generate(library=None, style: str | Sequence = "neutral", count: int = 1, layout: str = "LINE",
              seed: int = 0, steps: int = 10, spacing: float = 1.5, duration: float = 0.0,
              curve: bpy.types.Object | str | None = None, area: tuple[float, float] = (10.0, 10.0),
-             time_offset: int = 0, variation: float = 0.0, body: bool = True, bake: bool = True,
+             time_offset: int = 0, variation: float = 0.0, lanes: int = 0, body: bool = True, bake: bool = True,
              remove_drivers: bool = False, action: str = "walk", frame_start: int = 1, name: str = "LS",
              collection: bpy.types.Collection | None = None, motion_source=None, skeleton=None,
              progress=None) -> list[bpy.types.Object]:
@@ -97,12 +97,17 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
 
     library: a path to a library file or a loaded ``locostyle.library.Library``.
     style: a style name, or a mix ``[(style, weight), ...]`` / ``{style: weight}``.
-    layout: 'LINE', 'GRID', 'RANDOM' (in ``area``) or 'CURVE' (along ``curve``).
+    layout: 'LINE', 'GRID', 'RANDOM' (in ``area``) or 'CURVE': the characters walk along
+    ``curve`` (a curve object or its name), each on its own copy of the path shifted
+    sideways (``lanes`` side by side, 0 = automatic, ``spacing`` apart; more rows follow
+    ``spacing`` behind); the path's length decides how long they walk.
     steps: walk steps per character (or ``duration`` in seconds when > 0).
     bake: bake to actions with LocoStyle's fast bake; ``remove_drivers`` then deletes
     the joint empties and constraints.
     motion_source/skeleton: instead of a library, a callable ``(style, seed, steps) ->
-    (positions (F, 21, 3) metres Y up, frame_time)`` and the skeleton it uses.
+    (positions (F, 21, 3) metres Y up, frame_time)`` and the skeleton it uses; one that
+    also takes ``path=`` ((N, 2) ground points x, z in the core's axes) walks along the
+    curve, others are only placed along it, facing along its tangent.
     """
     from . import crowd
 
@@ -130,7 +135,7 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
     curve_name = curve.name if isinstance(curve, bpy.types.Object) else curve
     settings = crowd.CrowdSettings(styles=styles, count=count, steps=steps, duration=duration, seed=seed,
                                    layout=layout, spacing=spacing, area=tuple(area), curve=curve_name,
-                                   frame_start=frame_start, time_offset=time_offset, variation=variation,
+                                   frame_start=frame_start, time_offset=time_offset, variation=variation, lanes=lanes,
                                    body=body, bake=bake, remove_drivers=remove_drivers, name=name)
     characters = crowd.build_crowd(skeleton, motion_source, settings, collection, progress)
     return [bpy.data.objects[c.armature] for c in characters]

@@ -58,7 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--count", type=int, default=10)
     p.add_argument("--out", required=True, help=".blend file to write")
     p.add_argument("--layout", default="GRID", choices=["LINE", "GRID", "RANDOM", "CURVE"])
-    p.add_argument("--curve", default=None, help="curve object for --layout CURVE (in --scene-file)")
+    p.add_argument("--curve", default=None, help="curve object for --layout CURVE (in --scene-file): "
+                   "the characters walk along it")
+    p.add_argument("--lanes", type=int, default=0, help="--layout CURVE: characters side by side (0: automatic)")
     p.add_argument("--scene-file", default=None, help="start from this .blend instead of an empty scene")
     p.add_argument("--spacing", type=float, default=1.5)
     p.add_argument("--area", type=float, nargs=2, default=(10.0, 10.0))
@@ -178,7 +180,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _generate(lsb, library, args, progress):
     return lsb.generate(library=library, style=args.style, count=args.count, layout=args.layout, seed=args.seed,
                         steps=args.steps, duration=args.duration, spacing=args.spacing, area=tuple(args.area),
-                        curve=args.curve, time_offset=args.time_offset, variation=args.variation,
+                        curve=args.curve, lanes=args.lanes, time_offset=args.time_offset, variation=args.variation,
                         body=not args.no_body, bake=True, remove_drivers=not args.keep_rig,
                         action=args.action, progress=progress)
 

@@ -22,8 +22,9 @@ from . import rig
 
 LAYOUTS = ("LINE", "GRID", "RANDOM", "CURVE")
 
-# (style, seed, steps) -> (positions (F, 21, 3) metres Y up, frame_time)
-MotionSource = Callable[[str, int, int], tuple[np.ndarray, float]]
+# (style, seed, steps[, path=...]) -> (positions (F, 21, 3) metres Y up, frame_time); a source
+# that takes ``path`` ((N, 2) ground points x, z in metres, core axes) walks along it
+MotionSource = Callable[..., tuple[np.ndarray, float]]
 
 _LIBRARIES: dict[tuple[str, float], object] = {}
 
@@ -48,14 +49,26 @@ def forget_libraries() -> None:
 
 
 def library_source(lib, action: str = "walk") -> MotionSource:
-    """Motions sampled from a trained library by the core's synthesis."""
+    """Motions sampled from a trained library by the core's synthesis; with ``path`` the
+    synthesis walks along it (the number of steps then follows from its length)."""
     from .. import synthesis
 
-    def source(style: str, seed: int, steps: int):
-        motion = synthesis.generate_motion(lib, style=style, steps=steps, seed=seed, action=action)
+    def source(style: str, seed: int, steps: int, path: np.ndarray | None = None):
+        motion = synthesis.generate_motion(lib, style=style, steps=steps, seed=seed, action=action, path=path)
         return np.asarray(motion.positions, dtype=np.float32), float(motion.frame_time)
 
     return source
+
+
+def takes_path(source: MotionSource) -> bool:
+    """Whether a motion source accepts ``path=`` (and so can walk along a curve)."""
+    import inspect
+
+    try:
+        params = inspect.signature(source).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.name == "path" or p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
 
 
 # ---------------------------------------------------------------- layouts
@@ -154,6 +167,76 @@ def layout_curve(count: int, spacing: float, curve: bpy.types.Object
     return out
 
 
+def ground_polyline(points_z_up: np.ndarray) -> np.ndarray:
+    """Blender points (N, 3), Z up, metres -> the core's ground polyline (N, 2) of (x, z),
+    Y up (the inverse of ``armature.Y_UP_TO_Z_UP``: core x = x, core z = -y), with
+    repeated points dropped."""
+    core = arm.to_y_up(np.asarray(points_z_up, dtype=np.float64).reshape(-1, 3))[:, [0, 2]]
+    if len(core) < 2:
+        return core
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(core, axis=0), axis=1) > 1e-6])
+    return core[keep]
+
+
+def cut_polyline(points: np.ndarray, s0: float, s1: float) -> np.ndarray:
+    """The part of a polyline (N, 2) between arc lengths ``s0`` and ``s1``."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    s0, s1 = max(0.0, s0), min(float(arc[-1]), s1)
+
+    def at(s):
+        k = int(np.clip(np.searchsorted(arc, s, side="right") - 1, 0, len(seg) - 1))
+        return points[k] + (points[k + 1] - points[k]) * ((s - arc[k]) / max(seg[k], 1e-12))
+
+    inner = points[(arc > s0 + 1e-9) & (arc < s1 - 1e-9)]
+    return np.vstack([at(s0), inner, at(s1)])
+
+
+def offset_polyline(points: np.ndarray, offset: float) -> np.ndarray:
+    """A copy of a ground polyline (N, 2) shifted sideways by ``offset`` metres (positive:
+    to the left of the direction of travel, Y up): every vertex moves along
+    the bisector of its two segments' normals, by the mitre length that keeps both
+    segments ``offset`` away (capped at twice the offset at sharp corners)."""
+    d = np.diff(points, axis=0)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    # (dx, dz) turned a quarter about +Y: walking along +z, +x is on the left
+    normals = np.stack([d[:, 1], -d[:, 0]], axis=1)
+    vertex = np.vstack([normals[:1], normals[:-1] + normals[1:], normals[-1:]])
+    vertex /= np.maximum(np.linalg.norm(vertex, axis=1, keepdims=True), 1e-12)
+    seg_n = np.vstack([normals[:1], normals])  # a normal of a segment meeting the vertex
+    cos_half = np.clip(np.sum(vertex * seg_n, axis=1), 0.5, 1.0)
+    return points + vertex * (offset / cos_half)[:, None]
+
+
+def curve_paths(count: int, spacing: float, curve: bpy.types.Object, lanes: int = 0
+                ) -> tuple[list[np.ndarray], float]:
+    """Per character a ground path (core axes (x, z), metres) along ``curve``: the
+    crowd walks in ``lanes`` side by side (0: everyone side by side up to five,
+    otherwise about the square root of the count), ``spacing`` apart across, and in
+    rows ``spacing`` apart along the curve (squeezed to leave each row at least a
+    metre of path; the first row ends at the curve's end).  Returns the paths and the
+    curve's height at its start (Blender Z)."""
+    pts = curve_points(curve)
+    ground = ground_polyline(pts)
+    if len(ground) < 2:
+        raise ValueError(f"curve '{curve.name}' has fewer than two distinct points")
+    length = float(np.sum(np.linalg.norm(np.diff(ground, axis=0), axis=1)))
+    if lanes <= 0:
+        lanes = count if count <= 5 else math.ceil(math.sqrt(count))
+    lanes = max(1, min(lanes, count))
+    rows = math.ceil(count / lanes)
+    along = spacing
+    if rows > 1 and length - (rows - 1) * along < 1.0:
+        along = max(0.0, (length - 1.0) / (rows - 1))
+    paths = []
+    for i in range(count):
+        row, lane = divmod(i, lanes)
+        in_row = min(lanes, count - row * lanes)  # a short last row stays centred
+        part = cut_polyline(ground, (rows - 1 - row) * along, length - row * along)
+        paths.append(offset_polyline(part, (lane - (in_row - 1) / 2) * spacing))
+    return paths, float(pts[0][2])
+
+
 def layout(kind: str, count: int, spacing: float = 1.5, seed: int = 0, area: tuple[float, float] = (10.0, 10.0),
            curve: bpy.types.Object | None = None) -> list[tuple[tuple[float, float, float], float]]:
     """Placements (location, heading about Z) for ``count`` characters."""
@@ -218,6 +301,7 @@ class CrowdSettings:
     spacing: float = 1.5
     area: tuple[float, float] = (10.0, 10.0)
     curve: str | None = None         # curve object name
+    lanes: int = 0                   # along a curve: characters side by side (0 = automatic)
     frame_start: int = 1
     time_offset: int = 0             # max random start delay in frames
     variation: float = 0.0           # +- relative height variation
@@ -238,7 +322,15 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
         collection = bpy.data.collections.new(settings.name)
         scene.collection.children.link(collection)
     curve = bpy.data.objects.get(settings.curve) if settings.curve else None
-    places = layout(settings.layout, settings.count, settings.spacing, settings.seed, settings.area, curve)
+    # along a curve, a source that can follow a path walks each character along its lane
+    paths = None
+    if settings.layout.upper() == "CURVE" and takes_path(source):
+        if curve is None or curve.type != 'CURVE':
+            raise ValueError("layout 'CURVE' needs a curve object (select one or pass curve=...)")
+        paths, ground_z = curve_paths(settings.count, settings.spacing, curve, settings.lanes)
+        places = [((0.0, 0.0, ground_z), 0.0)] * settings.count
+    else:
+        places = layout(settings.layout, settings.count, settings.spacing, settings.seed, settings.area, curve)
     styles = pick_styles(settings.styles, settings.count, settings.seed)
     rng = np.random.default_rng(settings.seed + 7919)
     steps = settings.steps
@@ -252,11 +344,25 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
             progress(f"generating {i + 1}/{settings.count}", i / max(settings.count, 1))
         if settings.duration > 0:  # about two steps per second, trimmed below
             steps = max(1, math.ceil(settings.duration / 0.5) + 1)
-        positions, ft = source(style, settings.seed + i, steps)
+        start = settings.frame_start + (int(rng.integers(0, settings.time_offset + 1)) if settings.time_offset else 0)
+        scale = 1.0 + float(rng.uniform(-settings.variation, settings.variation)) if settings.variation > 0 else 1.0
+        if paths is not None:
+            # the character's root sits on its path's start; it walks a path shrunk by
+            # its own size variation about that point, which its scale maps back
+            origin = paths[i][0]
+            positions, ft = source(style, settings.seed + i, steps, path=origin + (paths[i] - origin) / scale)
+            positions = np.array(positions, dtype=np.float32)
+            positions[..., 0] -= origin[0]
+            positions[..., 2] -= origin[1]
+            x, y, _ = arm.to_z_up(np.array([origin[0], 0.0, origin[1]]))
+            loc = (float(x), float(y), loc[2])
+        else:
+            positions, ft = source(style, settings.seed + i, steps)
         frame_time = frame_time or ft
-        if settings.duration > 0:
+        if settings.duration > 0 and paths is None:  # along a path, the path decides the length
             positions = positions[: max(2, int(round(settings.duration / ft)) + 1)]
-        positions = face_forward(positions)
+        if paths is None:
+            positions = face_forward(positions)
         if template is None:
             # one armature datablock (the skeleton's T-pose) and one body mesh for the crowd
             if not hasattr(skeleton, "offsets"):
@@ -271,7 +377,6 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
                 from .body_mesh import build_body_mesh
 
                 body_mesh = build_body_mesh(template, f"{settings.name}_body")
-        start = settings.frame_start + (int(rng.integers(0, settings.time_offset + 1)) if settings.time_offset else 0)
         character = rig.create_character(f"{settings.name}_{i + 1:03d}_{style}", skeleton, positions,
                                          frame_start=start, location=loc, heading=heading,
                                          collection=collection, body=settings.body, template=template,
@@ -281,7 +386,7 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
         root = bpy.data.objects[character.root]
         root["locostyle_style"] = style
         if settings.variation > 0:
-            root.scale = (1.0 + float(rng.uniform(-settings.variation, settings.variation)),) * 3
+            root.scale = (scale,) * 3
         characters.append(character)
         last = max(last, start + len(positions) - 1)
     if characters:

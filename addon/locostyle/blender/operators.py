@@ -347,7 +347,7 @@ def crowd_settings_from(s, styles, count) -> crowd.CrowdSettings:
     return crowd.CrowdSettings(
         styles=styles, count=count, steps=s.steps, duration=s.duration if s.use_duration else 0.0,
         seed=s.seed, layout=s.layout, spacing=s.spacing, area=tuple(s.area),
-        curve=_layout_curve(s), time_offset=s.time_offset,
+        curve=_layout_curve(s), lanes=s.lanes, time_offset=s.time_offset,
         variation=s.variation, body=s.body, bake=s.bake_after, remove_drivers=s.remove_drivers,
         frame_start=bpy.context.scene.frame_start)
 

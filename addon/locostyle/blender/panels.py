@@ -105,6 +105,7 @@ class VIEW3D_PT_locostyle_generate(_Panel, bpy.types.Panel):
         col.prop(s, "layout")
         if s.layout == 'CURVE':
             col.prop(s, "curve")
+            col.prop(s, "lanes")
         if s.layout == 'RANDOM':
             col.prop(s, "area")
         col.prop(s, "spacing")

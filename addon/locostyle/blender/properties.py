@@ -12,7 +12,7 @@ LAYOUT_ITEMS = [
     ('LINE', "Line", "Side by side along X"),
     ('GRID', "Grid", "Rows and columns"),
     ('RANDOM', "Random area", "Random spots in an area"),
-    ('CURVE', "Along curve", "Along the chosen curve object, facing along it"),
+    ('CURVE', "Along curve", "Walking along the chosen curve object, each on its own lane"),
 ]
 PRESET_ITEMS = [('AUTO', "Automatic", "Match bone names against every preset")] + [
     (key, label, f"{label} bone names") for key, label in bone_maps.PRESET_LABELS.items()]
@@ -91,6 +91,8 @@ class LOCOSTYLE_PG_settings(bpy.types.PropertyGroup):
     spacing: FloatProperty(name="Spacing", default=1.5, min=0.1, unit='LENGTH')
     area: FloatVectorProperty(name="Area", size=2, default=(10.0, 10.0), min=0.1, unit='LENGTH')
     curve: PointerProperty(name="Curve", type=bpy.types.Object, poll=_is_curve)
+    lanes: IntProperty(name="Lanes", default=0, min=0, soft_max=20,
+                       description="Along a curve: characters side by side (0: automatic)")
     body: BoolProperty(name="Body mesh", default=True)
     bake_after: BoolProperty(name="Bake", default=True, description="Bake to actions after generating")
     remove_drivers: BoolProperty(name="Remove empties", default=False,
