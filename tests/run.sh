@@ -13,4 +13,4 @@ echo "== build the Python module =="
 "$PY" setup.py -q build_ext --inplace >/dev/null
 
 echo "== pytest (Python core and Blender) =="
-"$PY" -m pytest -q -p no:cacheprovider tests "$@"
+"$PY" -m pytest -q -rs -p no:cacheprovider tests "$@"
