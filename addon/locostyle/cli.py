@@ -266,7 +266,12 @@ def cmd_info(args) -> int:
     print(f"  conv autoencoder: {c['channels']} channels, {c['filters']} filters, kernel "
           f"{c['kernel']}, window {c['window']}")
     print(f"  VAE: {v['input_dim']} -> {v['hidden']} -> {v['latent']}")
-    print(f"  trained on {info['training_files']} files, frame time {info['frame_time']:.4f} s")
+    print(f"  trained on {info['training_files']} files, frame time {info['frame_time']:.4f} s, "
+          f"file {os.path.getsize(args.library) / 1e6:.1f} MB")
+    stages = {k: v for k, v in info["timings"].items() if isinstance(v, (int, float))}
+    if stages:
+        print("  training stages: " + ", ".join(f"{k} {v:.1f}" + ("" if k.endswith("loss") else " s")
+                                              for k, v in stages.items()))
     print("  primitives:")
     for name, p in info["primitives"].items():
         print(f"    {name:28s} {p['instances']:5d} instances, duration {p['duration_mean_s']:.2f} s "
