@@ -195,7 +195,8 @@ def cmd_train(args) -> int:
           + ", ".join(f"{k.split('_', 1)[1]} ({v['instances']})" for k, v in info["primitives"].items())
           + f"; {time.perf_counter() - t0:.1f} s")
     print("stage timings: " + ", ".join(f"{k} {v:.1f} s" for k, v in lib.timings.items()
-                                         if isinstance(v, (int, float))))
+                                         if isinstance(v, (int, float)) and "loss" not in k)
+          + f"; final autoencoder loss {lib.timings.get('autoencoder_final_loss', float('nan')):.4g}")
     return 0
 
 
