@@ -83,13 +83,15 @@ def test_add_style_round_trip(synthetic, tmp_path):
     assert again.styles == ["neutral", "proud"]
     s = again.style_models["proud"]
     assert s.examples == [os.path.basename(example[0])]
-    assert set(s.params) == set(again.primitive_names("walk"))
+    assert set(s.decoders) == set(again.primitive_names("walk"))
     assert any(v.startswith("instances") for v in s.target_source.values())
     # the neutral models are untouched, the style's differ from them
     np.testing.assert_array_equal(again.convae_params, before.convae_params)
     for name in before.primitives:
         np.testing.assert_array_equal(again.primitives[name].params, before.primitives[name].params)
-    assert not np.array_equal(s.params["walk_leftStance"], before.primitives["walk_leftStance"].params)
+    n_dec = s.decoders["walk_leftStance"].size
+    assert not np.array_equal(s.decoders["walk_leftStance"],
+                              before.primitives["walk_leftStance"].params[-n_dec:])
     # only the decoder is stored: samples from the reloaded style equal the trained ones
     np.testing.assert_array_equal(again.vae("walk_leftStance", "proud").sample(4, seed=9),
                                   lib.vae("walk_leftStance", "proud").sample(4, seed=9))

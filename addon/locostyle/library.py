@@ -90,12 +90,14 @@ class PrimitiveModel:
 
 @dataclass
 class StyleModel:
-    """A style: one CVAE per primitive, its timing and where its targets came from."""
+    """A style: one CVAE per primitive, its timing and where its targets came from.
+    decoders: per primitive the CVAE's decoder parameters (the tail of the flat VAE
+    parameters, ``vae_decoder_size``); the encoder is the neutral VAE's."""
     name: str
     examples: List[str]
     alpha: float
     epochs: int
-    params: Dict[str, np.ndarray]
+    decoders: Dict[str, np.ndarray]
     durations: Dict[str, DurationModel]
     target_source: Dict[str, str]   # primitive -> "instances (n)" | "whole example"
     seconds: float = 0.0
@@ -171,8 +173,14 @@ class Library:
                 raise ValueError(f"library has no primitive '{primitive}'; it has "
                                  f"{sorted(self.primitives)}")
             self.check_style(style)
-            params = (self.primitives[primitive].params if style == NEUTRAL
-                      else self.style_models[style].params[primitive])
+            params = self.primitives[primitive].params
+            if style != NEUTRAL:
+                decoders = self.style_models[style].decoders
+                if primitive not in decoders:
+                    raise ValueError(f"style '{style}' has no model for primitive '{primitive}'")
+                params = np.array(params, dtype=np.float32, copy=True)
+                n_dec = vae_decoder_size(self.vae_config)
+                params[-n_dec:] = np.asarray(decoders[primitive]).reshape(-1)[-n_dec:]
             self._vaes[key] = make_vae(self.vae_config, params)
         return self._vaes[key]
 
@@ -232,13 +240,13 @@ class Library:
         style_meta = {}
         n_dec = vae_decoder_size(self.vae_config)
         for sname, s in self.style_models.items():
-            for prim, params in s.params.items():
+            for prim, dec in s.decoders.items():
                 # sampling needs only the decoder (the parameters' tail); the encoder of a
-                # CVAE is the neutral one's when loaded
-                tensors[f"cvae/{sname}/{prim}/decoder"] = np.asarray(params)[-n_dec:]
+                # CVAE is the neutral one's
+                tensors[f"cvae/{sname}/{prim}/decoder"] = np.asarray(dec).reshape(-1)[-n_dec:]
             style_meta[sname] = {"examples": list(s.examples), "alpha": float(s.alpha),
                                  "epochs": int(s.epochs), "seconds": float(s.seconds),
-                                 "primitives": sorted(s.params),
+                                 "primitives": sorted(s.decoders),
                                  "durations": {k: v.to_dict() for k, v in s.durations.items()},
                                  "target_source": dict(s.target_source)}
         meta = {"format": FORMAT, "version": FORMAT_VERSION, "created": time.time(),
@@ -281,23 +289,21 @@ class Library:
             styles = {}
             n_dec = vae_decoder_size(meta["vae"])
 
-            def style_params(sname, prim):
+            def style_decoder(sname, prim):
                 dec = need(f"cvae/{sname}/{prim}/decoder")
                 if prim not in prims:
                     raise ModelError(f"'{path}': style '{sname}' has a model for unknown primitive "
                                      f"'{prim}'")
-                full = np.array(prims[prim].params, dtype=np.float32, copy=True)
-                if dec.size != n_dec or full.size < n_dec:
+                if dec.size != n_dec or prims[prim].params.size < n_dec:
                     raise ModelError(f"'{path}': style '{sname}', primitive '{prim}': decoder of "
                                      f"{dec.size} parameters, expected {n_dec}")
-                full[-n_dec:] = dec
-                return full
+                return dec.reshape(-1)
 
             for sname, sm in meta["styles"].items():
                 styles[sname] = StyleModel(
                     name=sname, examples=list(sm["examples"]), alpha=float(sm["alpha"]),
                     epochs=int(sm["epochs"]),
-                    params={p: style_params(sname, p) for p in sm["primitives"]},
+                    decoders={p: style_decoder(sname, p) for p in sm["primitives"]},
                     durations={k: DurationModel.from_dict(v) for k, v in sm["durations"].items()},
                     target_source=dict(sm.get("target_source", {})),
                     seconds=float(sm.get("seconds", 0.0)))

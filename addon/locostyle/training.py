@@ -36,7 +36,7 @@ from . import skeleton as sk
 from ._native import Cancelled
 from .graph import MotionGraph
 from .library import (NEUTRAL, DurationModel, Library, PrimitiveModel, StyleModel,
-                      default_skeleton, make_vae)
+                      default_skeleton, make_vae, vae_decoder_size)
 
 ProgressFn = Callable[[str, float, str], Optional[bool]]
 
@@ -589,7 +589,8 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
 
     prog.begin("save")
     lib.set_style(StyleModel(name=name, examples=[os.path.basename(os.fspath(f)) for f in example_files],
-                             alpha=alpha, epochs=epochs, params=params,
+                             alpha=alpha, epochs=epochs,
+                             decoders={p: v[-vae_decoder_size(lib.vae_config):] for p, v in params.items()},
                              durations=style_durations(lib, action, durs), target_source=sources,
                              seconds=time.perf_counter() - t_start))
     lib.save(library_path)
