@@ -37,8 +37,9 @@ PEER_ENV = {"MALLOC_MMAP_THRESHOLD_": str(1 << 32), "MALLOC_TRIM_THRESHOLD_": st
 
 
 def vae_flop_per_sample(style: bool) -> float:
-    """FLOP of one training sample: forward (2 per MAC) + backward (input and weight grads,
-    no input grad for the first layer), plus the Gram forward/backward for the CVAE."""
+    """Nominal FLOP of one training sample as the peer computes it: forward (2 per MAC) +
+    backward (input and weight grads, no input grad for the first layer), plus for the
+    CVAE the Gram forward and backward as three 30 x 256 x 256 products (53.2 MFLOP)."""
     enc = [INPUT_DIM, *HIDDEN]
     dec = [LATENT, *HIDDEN[::-1], INPUT_DIM]
     macs = sum(a * b for a, b in zip(enc[:-1], enc[1:])) + 2 * HIDDEN[-1] * LATENT
@@ -50,8 +51,16 @@ def vae_flop_per_sample(style: bool) -> float:
 
 
 def convae_flop_per_clip() -> float:
+    """Nominal FLOP of one ConvAE training clip as the peer computes it (253 MFLOP)."""
     conv = 2.0 * WINDOW * CHANNELS * FILTERS * KERNEL  # one conv layer's forward
     return 5 * conv  # enc fwd + weight grad, dec fwd + weight grad + input grad
+
+
+# The work our implementation actually does (docs in native/src/nn_vae.c, nn_convae.c):
+# the style loss through y*T and the 30 x 30 y*y^T (4.6 MFLOP instead of 11.8), and a
+# polyphase conv decoder with no encoder input gradient.
+OUR_CVAE_FLOP_PER_SAMPLE = 46.0e6
+OUR_CONVAE_FLOP_PER_CLIP = 180.5e6
 
 
 def sample_flop_per_clip() -> float:
@@ -145,8 +154,8 @@ def gemm_seconds(shapes, repeats: int = 3) -> float:
 
 
 def cvae_gemm_shapes(batch: int):
-    """The GEMMs of one CVAE training step (dense layers forward, weight and input grads;
-    the per-sample Gram forward and backward)."""
+    """The GEMMs of one CVAE training step as we compute it: dense layers forward, weight
+    and input grads; the style loss as one batched y*T and per-sample 30 x 30 y*y^T."""
     layers = list(zip([INPUT_DIM, *HIDDEN], [*HIDDEN, 2 * LATENT]))
     layers += list(zip([LATENT, *HIDDEN[::-1]], [*HIDDEN[::-1], INPUT_DIM]))
     shapes = []
@@ -155,17 +164,10 @@ def cvae_gemm_shapes(batch: int):
         shapes.append(((fan_out, batch, fan_in), 1))       # weight gradient
         if i > 0:
             shapes.append(((batch, fan_out, fan_in), 1))   # input gradient
-    shapes.append(((FILTERS, TIME, FILTERS), batch))       # Gram forward, per sample
-    shapes.append(((TIME, FILTERS, FILTERS), batch))       # Gram backward, per sample
+    shapes.append(((batch * TIME, FILTERS, FILTERS), 1))   # y * T, the whole batch
+    shapes.append(((TIME, FILTERS, TIME), batch))          # y y^T per sample
+    shapes.append(((TIME, TIME, FILTERS), batch))          # its backward, per sample
     return shapes
-
-
-def convae_gemm_shapes(batch: int):
-    """The GEMMs of one ConvAE training step with the convolutions as im2col GEMMs."""
-    rows = batch * WINDOW
-    return [((rows, KERNEL * CHANNELS, FILTERS), 1), ((FILTERS, rows, KERNEL * CHANNELS), 1),  # encoder
-            ((rows, KERNEL * FILTERS, CHANNELS), 1), ((CHANNELS, rows, KERNEL * FILTERS), 1),  # decoder
-            ((rows, CHANNELS, KERNEL * FILTERS), 1)]                                          # decoder dx
 
 
 def guarded(name: str, fn, notes: list):
@@ -179,8 +181,10 @@ def guarded(name: str, fn, notes: list):
 def derived(r: dict) -> dict:
     """GFLOP/s and the paper's workload from the measured rates."""
     c, a = r.get("cvae_train_b32_samples_per_s"), r.get("convae_train_b64_clips_per_s")
-    return {"cvae_gflops": c * vae_flop_per_sample(True) / 1e9 if c else None,
-            "convae_gflops": a * convae_flop_per_clip() / 1e9 if a else None,
+    return {"cvae_gflops": c * OUR_CVAE_FLOP_PER_SAMPLE / 1e9 if c else None,
+            "convae_gflops": a * OUR_CONVAE_FLOP_PER_CLIP / 1e9 if a else None,
+            "cvae_nominal_gflops": c * vae_flop_per_sample(True) / 1e9 if c else None,
+            "convae_nominal_gflops": a * convae_flop_per_clip() / 1e9 if a else None,
             "paper_workload_s": PAPER_CLIPS * PAPER_EPOCHS / c if c else None}
 
 
@@ -197,8 +201,7 @@ def run_ours(quick: bool) -> tuple:
         "sgemm_gflops": bench_sgemm(),
     }
     # what the same GEMMs cost alone (numpy on the same OpenBLAS): the ceiling of a step
-    gem = {"cvae_b32_gemm_only_samples_per_s": 32 / gemm_seconds(cvae_gemm_shapes(32)),
-           "convae_b64_gemm_only_clips_per_s": 64 / gemm_seconds(convae_gemm_shapes(64))}
+    gem = {"cvae_b32_gemm_only_samples_per_s": 32 / gemm_seconds(cvae_gemm_shapes(32))}
     pairs.update({k: (v, v) for k, v in gem.items()})
     wall = {key: (v[0] if v else None) for key, v in pairs.items()}
     cpu = {key: (v[1] if v else None) for key, v in pairs.items()}
@@ -248,7 +251,6 @@ def table(r: dict) -> str:
         ("paper workload 749x300 b32 (s)", "paper_workload_s", False, "< 120 s"),
         ("sgemm 1024^3 (GFLOP/s)", "sgemm_gflops", True, ""),
         ("CVAE b32, its GEMMs alone (samples/s)", "cvae_b32_gemm_only_samples_per_s", True, "ceiling"),
-        ("ConvAE b64, its GEMMs alone (clips/s)", "convae_b64_gemm_only_clips_per_s", True, "ceiling"),
     ]
     lines = [f"{'work':40s} {'ours':>10s} {'peer':>10s} {'ratio':>7s}  goal", "-" * 78]
     for label, key, higher, goal in rows:
@@ -257,8 +259,10 @@ def table(r: dict) -> str:
         if ours and peer:
             ratio = ours / peer if higher else peer / ours
         lines.append(f"{label:40s} {fmt(ours):>10s} {fmt(peer):>10s} {fmt(ratio, 'x'):>7s}  {goal}")
-    lines.append(f"{'CVAE GFLOP/s (ours)':40s} {fmt(r.get('cvae_gflops')):>10s}")
-    lines.append(f"{'ConvAE GFLOP/s (ours)':40s} {fmt(r.get('convae_gflops')):>10s}")
+    lines.append(f"{'CVAE GFLOP/s (ours; nominal)':40s} {fmt(r.get('cvae_gflops')):>10s} "
+                 f"{fmt(r.get('cvae_nominal_gflops')):>10s}")
+    lines.append(f"{'ConvAE GFLOP/s (ours; nominal)':40s} {fmt(r.get('convae_gflops')):>10s} "
+                 f"{fmt(r.get('convae_nominal_gflops')):>10s}")
     return "\n".join(lines)
 
 
@@ -283,9 +287,11 @@ def markdown(r: dict) -> str:
             ratio = (o / p if higher else p / o) if o and p else None
             cells += [fmt(o), fmt(p), fmt(ratio, "x")]
         out.append(f"| {label} | " + " | ".join(cells) + f" | {goal} |")
-    extra = [("CVAE GFLOP/s", "cvae_gflops"), ("ConvAE GFLOP/s", "convae_gflops"),
-             ("CVAE b32 step, its GEMMs alone (samples/s)", "cvae_b32_gemm_only_samples_per_s"),
-             ("ConvAE b64 step, its GEMMs alone (clips/s)", "convae_b64_gemm_only_clips_per_s")]
+    extra = [("CVAE GFLOP/s (our 46.0 MFLOP per sample)", "cvae_gflops"),
+             ("CVAE GFLOP/s (nominal 53.2 MFLOP, the peer's count)", "cvae_nominal_gflops"),
+             ("ConvAE GFLOP/s (our 180.5 MFLOP per clip)", "convae_gflops"),
+             ("ConvAE GFLOP/s (nominal 253 MFLOP, the peer's count)", "convae_nominal_gflops"),
+             ("CVAE b32 step, its GEMMs alone (samples/s)", "cvae_b32_gemm_only_samples_per_s")]
     for label, key in extra:
         out.append(f"| {label} | {fmt(r.get(key))} | | | {fmt(cpu.get(key))} | | | |")
     return "\n".join(out)
