@@ -16,7 +16,6 @@ def lib(tmp_path_factory):
     path = d / "tiny.lib"
     st = training.TrainSettings.tiny(epochs_ae=6, epochs_vae=30)
     training.train_library([str(d)], str(path), settings=st)
-    lib = Library.load(path)
     training.add_style(str(path), "proud", [str(p) for p in d.glob("*_proud_*.bvh")], epochs=2)
     return Library.load(path)
 

@@ -567,7 +567,6 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     prog.begin("cvae")
     from . import nn
     t = lib.convae_config["window"] // 2
-    filters = lib.convae_config["filters"]
     prims = lib.primitive_names(action)
     sizes = {p: len(lib.primitives[p].clips) for p in prims}
     total = float(sum(sizes.values())) or 1.0
