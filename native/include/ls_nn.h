@@ -101,7 +101,13 @@ void ls_vae_config_default(ls_vae_config *cfg); /* the paper's sizes */
  * pulled toward a target Gram matrix
  *     G(y) = (1/time) * sum_t y_t y_t^T          (channels x channels)
  * with loss alpha * ||G(decoder(z)) - target||^2 (squared Frobenius norm),
- * evaluated on the posterior z of each batch plus prior_samples extra z ~ N(0, I). */
+ * evaluated on the posterior z of each batch plus prior_samples extra z ~ N(0, I).
+ * Measured (bench/bench_nn_c.c warmstart: real walk feature maps, neutral ->
+ * elderly, alpha 200, 40 epochs from a trained neutral VAE): the relative
+ * distance of the samples' mean Gram to the target fell from 0.998 (neutral)
+ * to 0.866 with the posterior z only, but to 0.078 with 32 prior samples per
+ * batch of 32: prior samples are what sampling uses, so set prior_samples to
+ * about the batch size. */
 typedef struct ls_style_target {
     const float *gram; /* [channels, channels], normalised as above */
     int time;
