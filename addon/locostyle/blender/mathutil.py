@@ -100,6 +100,8 @@ def compose_axis_rotations(axes: str, degrees: np.ndarray) -> np.ndarray:
     lead = degrees.shape[:-1]
     half = np.radians(degrees.reshape(-1, degrees.shape[-1]), dtype=np.float64) * 0.5
     c, s = np.cos(half), np.sin(half)
+    if len(axes) == 3 and len(set(axes)) == 3:
+        return _compose_three_axes(axes, c, s).reshape(lead + (4,))
     w = c[:, 0].copy()
     v = np.zeros((len(half), 3))
     v[:, "XYZ".index(axes[0])] = s[:, 0]
@@ -118,6 +120,23 @@ def compose_axis_rotations(axes: str, degrees: np.ndarray) -> np.ndarray:
     out[:, 0] = w
     out[:, 1:] = v
     return out.reshape(lead + (4,))
+
+
+def _compose_three_axes(axes: str, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """q_a q_b q_c for three distinct axes in closed form, from the cosines and sines of
+    the half angles (N, 3); eps = +1 when (a, b, c) is a cyclic order of XYZ (then
+    e_a x e_b = e_c), else -1."""
+    a, b, k = ("XYZ".index(x) for x in axes)
+    eps = 1.0 if (b - a) % 3 == 1 else -1.0
+    ca, cb, cc = c[:, 0], c[:, 1], c[:, 2]
+    sa, sb, sc = s[:, 0], s[:, 1], s[:, 2]
+    cacb, sasb, sacb, casb = ca * cb, sa * sb, sa * cb, ca * sb
+    out = np.empty((len(c), 4))
+    out[:, 0] = cacb * cc - eps * sasb * sc
+    out[:, 1 + a] = sacb * cc + eps * casb * sc
+    out[:, 1 + b] = casb * cc - eps * sacb * sc
+    out[:, 1 + k] = cacb * sc + eps * sasb * cc
+    return out
 
 
 def rotate_vectors(vectors: np.ndarray, matrices: np.ndarray) -> np.ndarray:
