@@ -217,7 +217,7 @@ def best(a: dict, b: dict) -> dict:
         if isinstance(v, dict):
             out[key] = best(a.get(key, {}), v)
         elif isinstance(v, (int, float)) and isinstance(a.get(key), (int, float)) and not isinstance(v, bool):
-            lower = key.endswith("_s")
+            lower = key.endswith("_s") and not key.endswith("_per_s")  # seconds: lower is better
             out[key] = min(a[key], v) if lower else max(a[key], v)
         elif a.get(key) is None:
             out[key] = v
@@ -320,6 +320,12 @@ def main() -> None:
             run["cpu_time"].update({"peer_" + k: v for k, v in peer.pop("peer_cpu_time", {}).items()})
             run.pop("peer_cpu_time", None)
         r = best(r, run) if r else run
+    # derived figures from the merged best rates (not merged on their own)
+    for src in (r, r["cpu_time"]):
+        src.update(derived(src))
+        peer_b32 = src.get("peer_cvae_train_b32_samples_per_s")
+        if peer_b32:
+            src["peer_paper_workload_s"] = PAPER_CLIPS * PAPER_EPOCHS / peer_b32
     r["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}"
     r["quick"] = args.quick
     r["repeat"] = repeat
