@@ -120,7 +120,7 @@ def basis_rotations(values: np.ndarray, layout: dict[str, list], left: np.ndarra
     for axes, members in layout.items():
         joints = [j for j, _ in members]
         cols = np.array([c for _, c in members])  # (G, k)
-        curves = channel_rotations_in_basis(axes, values[:, cols], left[joints], euler)
+        curves = channel_rotations_in_basis(axes, values, cols, left[joints], euler)
         varies = np.abs(curves - curves[:1]).max(axis=0) > constant_tol if len(curves) else \
             np.zeros(curves.shape[1:], dtype=bool)
         for g, j in enumerate(joints):

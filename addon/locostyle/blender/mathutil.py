@@ -149,31 +149,39 @@ def rotate_vectors(vectors: np.ndarray, matrices: np.ndarray) -> np.ndarray:
     return out
 
 
-def channel_rotations_in_basis(axes: str, degrees: np.ndarray, left: np.ndarray, euler: bool = True,
-                               chunk: int = 2048) -> np.ndarray:
-    """Rotation channels (F, G, len(axes)) in degrees of G joints sharing one axis order,
-    composed (R = R_axes[0] R_axes[1] ...) and conjugated into another basis per joint,
-    ``L R L^T`` with ``left`` = L (G, 3, 3) orthonormal: returns Euler XYZ angles
-    (F, G, 3), radians, unwrapped along the frames, or quaternions (F, G, 4) with
-    continuous signs.  Frames are processed in chunks so the temporaries stay small
-    and are reused (on this machine first touches of fresh memory cost more than the
-    arithmetic)."""
-    n = degrees.shape[0]
-    out = np.empty((n, degrees.shape[1], 3 if euler else 4))
+def channel_rotations_in_basis(axes: str, values: np.ndarray, columns: np.ndarray, left: np.ndarray,
+                               euler: bool = True, chunk: int = 2048, dtype=np.float32) -> np.ndarray:
+    """Rotation channels of G joints sharing one axis order, ``values[:, columns]``
+    ((F, C) frames, ``columns`` (G, len(axes)), degrees), composed (R = R_axes[0]
+    R_axes[1] ...) and conjugated into another basis per joint, ``L R L^T`` with
+    ``left`` = L (G, 3, 3) orthonormal: returns Euler XYZ angles (F, G, 3), radians,
+    unwrapped along the frames, or quaternions (F, G, 4) with continuous signs, as
+    ``dtype`` (float32: what F-Curves store).  The arithmetic is float64, in chunks of
+    frames so the temporaries stay small and are reused (on this machine first touches
+    of fresh memory cost more than the arithmetic); the unwrapping and the sign
+    continuity carry over from one chunk to the next."""
+    n = values.shape[0]
+    out = np.empty((n, columns.shape[0], 3 if euler else 4), dtype=dtype)
+    prev = None  # the last frame of the previous chunk, after unwrapping
     for a in range(0, n, chunk):
-        q = compose_axis_rotations(axes, degrees[a:a + chunk])
+        q = compose_axis_rotations(axes, values[a:a + chunk][:, columns])
         # L R L^T as quaternions: w unchanged, vector part rotated by L
         q[..., 1:] = rotate_vectors(q[..., 1:], left)
-        out[a:a + chunk] = quaternions_to_euler_xyz(q, unwrap=False) if euler else q
-    if n > 1:
         if euler:
-            unwrap_in_place(out[..., 0])
-            unwrap_in_place(out[..., 2])
+            part = quaternions_to_euler_xyz(q, unwrap=False)
+            for axis in (0, 2):  # the Y angle lies in [-pi/2, pi/2]: never wraps
+                seq = part[..., axis]
+                jumps = np.diff(seq, axis=0, prepend=seq[:1] if prev is None else prev[None, :, axis])
+                turns = np.round(jumps * (0.5 / np.pi))
+                if turns.any():
+                    seq -= np.cumsum(turns, axis=0) * (2.0 * np.pi)
         else:
-            # flip signs so consecutive quaternions stay in one hemisphere
-            dots = np.sum(out[1:] * out[:-1], axis=-1)
+            part = q
+            dots = np.sum(part * np.concatenate([part[:1] if prev is None else prev[None], part[:-1]]), axis=-1)
             flips = np.cumsum(dots < 0, axis=0) % 2 == 1
-            out[1:][flips] *= -1.0
+            part[flips] *= -1.0
+        out[a:a + chunk] = part
+        prev = part[-1]
     return out
 
 
