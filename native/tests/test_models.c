@@ -671,6 +671,82 @@ static void test_motion_decode_paths_agree(void)
     ls_convae_free(ae);
 }
 
+static void test_vae_rejects_bad_arguments(void)
+{
+    ls_vae_config c = tiny_vae_config(), bad;
+    ls_vae *m = NULL, *z = NULL;
+    ls_error err;
+    bad = c;
+    bad.n_hidden = 0;
+    CHECK(ls_vae_create(&z, &bad, 1, &err) == LS_ERR_VALUE && z == NULL);
+    CHECK(strstr(err.message, "n_hidden") != NULL);
+    bad = c;
+    bad.latent = 0;
+    CHECK(ls_vae_create(&z, &bad, 1, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "latent") != NULL);
+    bad = c;
+    bad.hidden[1] = -3;
+    CHECK(ls_vae_create(&z, &bad, 1, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "hidden[1]") != NULL);
+    CHECK(ls_vae_create(&m, &c, 1, &err) == LS_OK);
+    if (!m) return;
+    float *x = toy_rows(10, 12, 1), gram[16] = {0};
+    ls_train_config tc;
+    ls_train_config_default(&tc);
+    tc.epochs = 1;
+    ls_style_target st = {gram, 4, 4, 1.0f, 0}; /* 4 x 4 != 12 */
+    CHECK(ls_vae_train(m, x, 10, &st, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "input_dim 12") != NULL);
+    st.time = 3;
+    st.alpha = -1.0f;
+    CHECK(ls_vae_train(m, x, 10, &st, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "alpha") != NULL);
+    st.alpha = 1.0f;
+    st.gram = NULL;
+    CHECK(ls_vae_train(m, x, 10, &st, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
+    st.gram = gram;
+    gram[5] = NAN;
+    CHECK(ls_vae_train(m, x, 10, &st, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "gram[1, 1]") != NULL);
+    tc.threads = 0;
+    CHECK(ls_vae_train(m, x, 10, NULL, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "threads") != NULL);
+    tc.threads = 1;
+    tc.batch_size = 0;
+    CHECK(ls_vae_train(m, x, 10, NULL, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "batch_size") != NULL);
+    tc.batch_size = 4;
+    tc.learning_rate = NAN;
+    CHECK(ls_vae_train(m, x, 10, NULL, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
+    CHECK(ls_vae_train(m, x, 0, NULL, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
+    /* copying between different shapes is refused */
+    bad = c;
+    bad.latent = 4;
+    CHECK(ls_vae_create(&z, &bad, 1, &err) == LS_OK);
+    CHECK(ls_vae_copy_params(z, m, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "differ") != NULL);
+    /* ls_gram_mean */
+    float g[16];
+    CHECK(ls_gram_mean(x, 0, 3, 4, g, &err) == LS_ERR_VALUE);
+    CHECK(ls_gram_mean(NULL, 1, 3, 4, g, &err) == LS_ERR_VALUE);
+    x[7] = INFINITY;
+    CHECK(ls_gram_mean(x, 2, 3, 4, g, &err) == LS_ERR_VALUE);
+    CHECK(strstr(err.message, "map 0, time 1, channel 3") != NULL);
+    /* 0 epochs is allowed and changes nothing */
+    x[7] = 0.0f;
+    size_t np = ls_vae_num_params(m);
+    float *p0 = malloc(sizeof(float) * np);
+    memcpy(p0, ls_vae_params(m), sizeof(float) * np);
+    tc.learning_rate = 1e-3f;
+    tc.epochs = 0;
+    CHECK(ls_vae_train(m, x, 10, NULL, &tc, NULL, NULL, NULL, &err) == LS_OK);
+    CHECK(memcmp(p0, ls_vae_params(m), sizeof(float) * np) == 0);
+    free(p0);
+    free(x);
+    ls_vae_free(z);
+    ls_vae_free(m);
+}
+
 void tests_models(void)
 {
     ls_set_threads(1);
@@ -684,4 +760,5 @@ void tests_models(void)
     LS_TEST(test_convae_training);
     LS_TEST(test_motion_decode_paths_agree);
     LS_TEST(test_vae_samples_match_toy_gaussian);
+    LS_TEST(test_vae_rejects_bad_arguments);
 }
