@@ -10,15 +10,15 @@ Measured on this machine (2 cores, loaded; numbers repeat exactly for the seeds)
 * ConvAE (64 filters, kernel 25, 40 epochs, ~3 s): held-out reconstruction error 1.42 cm
   mean per-joint position error (an untrained model: 11.8 cm).  Threshold 2.5 cm.
 * CVAE toward the Gram of 4 elderly walks (alpha 0.5, 16 prior samples per batch, warm start
-  from the neutral VAE): distance from the samples' Gram to the target falls to 0.115 of the
-  neutral VAE samples' distance (14.8 -> 1.70; required: at most 0.5).  Content measure: the
+  from the neutral VAE): distance from the samples' Gram to the target falls to 0.10-0.12 of
+  the neutral VAE samples' distance (14.8 -> 1.55; required: at most 0.5).  Content measure: the
   mean nearest-neighbour distance from a sample to the neutral training feature maps stays
-  at most that of the real elderly clips themselves (CVAE samples 16.9, real elderly clips
+  at most that of the real elderly clips themselves (CVAE samples 17.0, real elderly clips
   20.1, neutral VAE samples 8.2), and the decoded samples keep the skeleton's bone lengths:
-  mean bone-length error 1.24 cm (neutral VAE samples 0.72 cm; required below 3 cm).
+  mean bone-length error 1.25 cm (neutral VAE samples 0.72 cm; required below 3 cm).
 * Warm start: the CVAE initialised from the neutral VAE reaches the style loss it has after
-  20 epochs (45.6) already at epoch 5; trained from scratch it needs 103 epochs (0.05 s per
-  epoch here), about 20x fewer epochs; the neutral VAE it starts from is trained once per
+  20 epochs (45.4) already at epoch 7 (5-7 across builds of the core); trained from scratch it
+  needs 103 epochs (0.02-0.05 s per epoch here), about 15x fewer epochs; the neutral VAE it starts from is trained once per
   primitive and shared by every style.
 """
 import time
