@@ -69,7 +69,7 @@ def test_quaternion_keys_and_sampled_keys_match_fk():
     assert fc is not None and len(fc.keyframe_points) == 40
     _check_heads(obj, back, 0.01)
     bpy.data.objects.remove(obj)
-    assert bpy.ops.locostyle.import_bvh(filepath=str(path), units='CM', keys='SAMPLES') == {'FINISHED'}
+    assert bpy.ops.locostyle.import_bvh(filepath=str(path), units='CM', key_layout='SAMPLES') == {'FINISHED'}
     obj = bpy.data.objects["layouts"]
     fc = obj.animation_data.action.fcurves.find('pose.bones["spine"].rotation_euler', index=1)
     assert len(fc.keyframe_points) == 0 and len(fc.sampled_points) == 40

@@ -88,10 +88,12 @@ class LOCOSTYLE_OT_import_bvh(bpy.types.Operator, ImportHelper):
     rotation_mode: EnumProperty(name="Rotation", items=[('XYZ', "Euler XYZ", "Three curves per bone"),
                                                         ('QUATERNION', "Quaternion", "Four curves per bone")],
                                 default='XYZ')
-    keys: EnumProperty(name="Keys", items=[('KEYFRAMES', "Keyframes", "One linear keyframe per frame (editable)"),
-                                           ('SAMPLES', "Samples", "Sampled points: the same values, six times "
-                                            "less memory, faster; Graph Editor > Key > Un-Bake makes keyframes")],
-                       default='KEYFRAMES')
+    # (not named "keys": that would hide bpy_struct.keys() on the operator)
+    key_layout: EnumProperty(name="Keys",
+                             items=[('KEYFRAMES', "Keyframes", "One linear keyframe per frame (editable)"),
+                                    ('SAMPLES', "Samples", "Sampled points: the same values, six times less "
+                                     "memory, faster; Graph Editor > Key > Un-Bake makes keyframes")],
+                             default='KEYFRAMES')
     whole_folder: BoolProperty(name="Whole folder", default=False, description="Import every .bvh of the folder")
     spacing: FloatProperty(name="Spacing", default=0.0, min=0.0, description="Spread folder imports along X")
     frame_start: IntProperty(name="Start frame", default=1)
@@ -129,7 +131,7 @@ class LOCOSTYLE_OT_import_bvh(bpy.types.Operator, ImportHelper):
                 obj = importer.import_empties(motion, **options)
             else:
                 obj = importer.import_armature(motion, rotation_mode=self.rotation_mode,
-                                               samples=self.keys == 'SAMPLES', **options)
+                                               samples=self.key_layout == 'SAMPLES', **options)
             obj.location.x += k * self.spacing
             imported.append(obj)
             longest, frame_time = max(longest, motion.n_frames), frame_time or motion.frame_time
