@@ -131,3 +131,44 @@ def test_modal_job_flow_with_simulated_timer_and_esc():
                     ['TIMER', 'ESC'])
     assert result == {'CANCELLED'} and "cancelled" in s.job_message
     assert not (folder / "never.lsl").exists()
+
+
+def test_batch_crowd_walks_along_a_curve_of_the_scene_file():
+    """--scene-file with a curve, --layout CURVE --curve NAME --lanes 2: two characters
+    start side by side across the curve's start (spacing apart) and walk along it."""
+    import numpy as np
+
+    from locostyle.blender import batch
+
+    folder = blutil.temp_dir()
+    lib = blutil.train_tiny_library(folder)
+    data = bpy.data.curves.new("street", 'CURVE')
+    data.dimensions = '3D'
+    spline = data.splines.new('POLY')
+    spline.points.add(1)
+    spline.points[0].co = (0.0, 0.0, 0.0, 1.0)
+    spline.points[1].co = (-7.0, 0.0, 0.0, 1.0)  # along -X
+    curve = bpy.data.objects.new("street", data)
+    bpy.context.scene.collection.objects.link(curve)
+    scene_file = folder / "street.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene_file))
+    out = folder / "walkers.blend"
+    assert batch.main(["blender", "--", "--library", str(lib), "--count", "2", "--layout", "CURVE",
+                       "--curve", "street", "--lanes", "2", "--spacing", "1.5", "--variation", "0",
+                       "--scene-file", str(scene_file), "--out", str(out)]) == 0
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    rigs = sorted((o for o in bpy.data.objects if o.type == 'ARMATURE'), key=lambda o: o.name)
+    assert len(rigs) == 2
+    scene = bpy.context.scene
+    starts, ends = [], []
+    for obj in rigs:
+        first, last = (int(f) for f in obj.animation_data.action.frame_range)
+        for frame, into in ((first, starts), (last, ends)):
+            scene.frame_set(frame)
+            into.append(np.array(tuple(obj.matrix_world @ obj.pose.bones["Hips"].head)[:2]))
+    # side by side across the start: x near 0, y = -0.75 and +0.75 (either order)
+    assert all(abs(p[0]) < 0.05 for p in starts), starts
+    assert abs(abs(starts[0][1] - starts[1][1]) - 1.5) < 0.05, starts
+    # walked along -X most of the 7 m, staying in their lanes
+    for s, e in zip(starts, ends):
+        assert e[0] < -4.5 and abs(e[1] - s[1]) < 0.6, (s, e)
