@@ -22,14 +22,7 @@ import numpy as np
 
 from . import armature as arm
 from .importer import create_empties
-
-CANONICAL_JOINTS = (
-    "Hips", "Spine", "Chest", "Neck", "Head",
-    "Shoulder_L", "UpperArm_L", "LowerArm_L", "Hand_L",
-    "Shoulder_R", "UpperArm_R", "LowerArm_R", "Hand_R",
-    "UpperLeg_L", "LowerLeg_L", "Foot_L", "Toes_L",
-    "UpperLeg_R", "LowerLeg_R", "Foot_R", "Toes_R",
-)
+from ..skeleton import CANONICAL_JOINTS  # the canonical 21 joints, in library order
 
 # bone -> (joint its axis tracks, joint that fixes its twist)
 TRACKED = {
