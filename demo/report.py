@@ -136,7 +136,12 @@ def main(argv=None) -> int:
     styles = [s for s in lib.styles if s != "neutral"]
     labelled = False
     for style in styles:
-        curves = parse_cvae(args.logs / f"add-style-{style}.log")
+        stored = lib.style_models[style].history
+        if stored:  # per-epoch losses kept in the library (every epoch of every primitive)
+            curves = {prim: (np.arange(1, len(h) + 1, dtype=float), np.asarray(h, dtype=float))
+                      for prim, h in stored.items()}
+        else:       # libraries written before histories were stored: the logged progress lines
+            curves = parse_cvae(args.logs / f"add-style-{style}.log")
         shown = 0
         for prim, (e, l) in sorted(curves.items()):
             if prim.endswith(("_leftStance", "_rightStance")) and len(e):

@@ -85,6 +85,9 @@ def test_add_style_round_trip(synthetic, tmp_path):
     assert s.examples == [os.path.basename(example[0])]
     assert set(s.decoders) == set(again.primitive_names("walk"))
     assert any(v.startswith("instances") for v in s.target_source.values())
+    # every primitive's CVAE keeps its per-epoch losses (2 epochs), finite, for the report
+    assert set(s.history) == set(s.decoders)
+    assert all(len(h) == 2 and np.all(np.isfinite(h)) for h in s.history.values())
     # the neutral models are untouched, the style's differ from them
     np.testing.assert_array_equal(again.convae_params, before.convae_params)
     for name in before.primitives:

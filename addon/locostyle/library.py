@@ -101,6 +101,7 @@ class StyleModel:
     durations: Dict[str, DurationModel]
     target_source: Dict[str, str]   # primitive -> "instances (n)" | "whole example"
     seconds: float = 0.0
+    history: Dict[str, List[float]] = field(default_factory=dict)  # primitive -> per-epoch total loss
 
 
 class Library:
@@ -248,7 +249,9 @@ class Library:
                                  "epochs": int(s.epochs), "seconds": float(s.seconds),
                                  "primitives": sorted(s.decoders),
                                  "durations": {k: v.to_dict() for k, v in s.durations.items()},
-                                 "target_source": dict(s.target_source)}
+                                 "target_source": dict(s.target_source),
+                                 "history": {k: [float(x) for x in v[-400:]]
+                                             for k, v in s.history.items()}}
         meta = {"format": FORMAT, "version": FORMAT_VERSION, "created": time.time(),
                 "convae": self.convae_config, "vae": self.vae_config,
                 "primitives": prim_meta, "styles": style_meta,
@@ -306,7 +309,9 @@ class Library:
                     decoders={p: style_decoder(sname, p) for p in sm["primitives"]},
                     durations={k: DurationModel.from_dict(v) for k, v in sm["durations"].items()},
                     target_source=dict(sm.get("target_source", {})),
-                    seconds=float(sm.get("seconds", 0.0)))
+                    seconds=float(sm.get("seconds", 0.0)),
+                    history={k: [float(x) for x in v]
+                             for k, v in dict(sm.get("history", {})).items()})
             graphs = {a: MotionGraph.from_dict(g) for a, g in meta["graphs"].items()}
             skel = Skeleton(list(meta["skeleton"]["joint_names"]),
                             np.asarray(need("skeleton/parents"), dtype=np.int32),

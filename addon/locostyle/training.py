@@ -572,6 +572,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     total = float(sum(sizes.values())) or 1.0
     done = 0.0
     params = {}
+    histories: Dict[str, List[float]] = {}
     convae = lib.convae()
     for k, p in enumerate(prims):
         x = encode_clips(convae, lib.primitives[p].clips, st.threads)
@@ -579,9 +580,10 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
         target = nn.StyleTarget(gram=targets[p], time=t, alpha=alpha,
                                 prior_samples=st.prior_samples)
         sub = _SubProgress(prog, "cvae", done / total, sizes[p] / total, p)
-        _train_model(vae, x, sub, f"cvae:{p}", epochs=epochs, batch_size=st.batch_vae,
-                     learning_rate=st.lr_style, seed=st.seed + 100 + k, threads=st.threads,
-                     style=target)
+        hist = _train_model(vae, x, sub, f"cvae:{p}", epochs=epochs, batch_size=st.batch_vae,
+                            learning_rate=st.lr_style, seed=st.seed + 100 + k,
+                            threads=st.threads, style=target)
+        histories[p] = [float(h) for h in np.asarray(hist).reshape(len(hist), -1)[:, 0]]
         params[p] = np.array(vae.params, dtype=np.float32, copy=True)
         done += sizes[p]
     prog.end("cvae")
@@ -591,7 +593,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
                              alpha=alpha, epochs=epochs,
                              decoders={p: v[-vae_decoder_size(lib.vae_config):] for p, v in params.items()},
                              durations=style_durations(lib, action, durs), target_source=sources,
-                             seconds=time.perf_counter() - t_start))
+                             seconds=time.perf_counter() - t_start, history=histories))
     lib.save(library_path)
     try:
         prog.end("save")
