@@ -298,6 +298,16 @@ def test_zero_frames_and_zero_channels(tmp_path):
     np.testing.assert_allclose(r.positions()[3], [[1, 2, 3], [1, 3, 3]])
 
 
+def test_zero_channels_cannot_declare_more_frames_than_lines(tmp_path):
+    """A 100-byte file without channels must not make positions() allocate gigabytes."""
+    p = tmp_path / "huge_static.bvh"
+    p.write_text("HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n JOINT B\n {\n  OFFSET 0 1 0\n }\n}\n"
+                 "MOTION\nFrames: 200000000\nFrame Time: 0.1\n\n\n")
+    with pytest.raises(bvh.BVHError, match=r"huge_static\.bvh:11: found Frames: 200000000, "
+                       r"expected at most 3: a skeleton without channels still needs one"):
+        bvh.read(p)
+
+
 def test_limits_raise_bvh_error(tmp_path):
     p = tmp_path / "fan.bvh"
     joints = "".join(f"JOINT j{j}\n{{\nOFFSET 0 0 0\n}}\n" for j in range(10000))

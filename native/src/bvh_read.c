@@ -499,6 +499,18 @@ static int parse_hierarchy(ls_bvh_file *f, ls_error *err)
         return ls_error_set(err, LS_ERR_LIMIT, "%s:%lld: found Frames: %lld, expected at most %lld",
                             f->path, (long long)f->frames_line, (long long)frames,
                             (long long)LS_BVH_MAX_FRAMES);
+    if (C == 0 && frames > 0) {
+        /* no channels: every frame is still a (blank) line, so the file bounds the count and
+         * a tiny file cannot make positions() allocate gigabytes */
+        int64_t fit = (int64_t)rest + 1;
+        if (frames > fit) {
+            return ls_error_set(err, LS_ERR_PARSE,
+                                "%s:%lld: found Frames: %lld, expected at most %lld: a skeleton "
+                                "without channels still needs one (blank) line per frame",
+                                f->path, (long long)f->frames_line, (long long)frames,
+                                (long long)fit);
+        }
+    }
     if (C > 0 && frames > LS_BVH_MAX_VALUE_BYTES / (4 * C))
         return ls_error_set(err, LS_ERR_LIMIT,
                             "%s:%lld: found Frames: %lld of %lld channels (%lld MiB of values), "
