@@ -17,6 +17,7 @@ def lib(tmp_path_factory):
     st = training.TrainSettings.tiny(epochs_ae=6, epochs_vae=30)
     training.train_library([str(d)], str(path), settings=st)
     training.add_style(str(path), "proud", [str(p) for p in d.glob("*_proud_*.bvh")], epochs=2)
+    training.add_style(str(path), "old", [str(p) for p in d.glob("*_old_*.bvh")], epochs=2)
     return Library.load(path)
 
 
@@ -61,6 +62,25 @@ def test_path_candidates_follow_the_path_better(lib):
     assert np.linalg.norm(g.positions[0, 0, [0, 2]] - path[0]) < 0.3
     end = g.positions[-1, 0, [0, 2]]
     assert np.linalg.norm(end - path[-1]) < 0.6 * np.linalg.norm(path[0] - path[-1])
+
+
+@pytest.mark.parametrize("style", ["neutral", "old"])
+def test_path_step_count_follows_the_sampled_stride(lib, style):
+    """Along a path the number of steps comes from the stride of the style as sampled
+    (here with consistent velocities, as the demo walks): the walker reaches the end of the
+    path instead of stopping metres short when its steps are shorter than the training clips'."""
+    path = np.array([[0.0, 0.0], [0.0, 8.0]])
+    strides = synthesis.style_strides(lib, "walk", style, consistent=True)
+    typical = synthesis.typical_strides(lib, "walk")
+    # the sampled, stride-consistent steps are shorter than the training clips' typical ones
+    assert strides["walk_leftStance"] < 0.8 * typical["walk_leftStance"]
+    for seed in range(2):
+        g = synthesis.generate_motion(lib, style, seed=seed, path=path, candidates=64, consistent=True)
+        end = g.positions[-1, 0, [0, 2]]
+        assert end[1] > 8.0 - 1.0                               # got (nearly) to the end ...
+        assert np.linalg.norm(end - path[-1]) < 1.5             # ... and ends close to it
+        # more steps than the typical training stride would give
+        assert len(g.primitives) > synthesis.steps_for_path(lib, "walk", 8.0)
 
 
 def test_parse_path():

@@ -5,7 +5,9 @@
 1. the primitive sequence: a random walk of ``steps`` primitives from standing (a begin
    primitive) to standing (an end primitive) -- or of the nearest feasible length when the
    graph admits no walk of exactly ``steps`` (``len(result.primitives)`` tells); along a
-   ``path`` the number of steps follows from the path length and the primitives' stride;
+   ``path`` the number of steps follows from the path length and the stride of the style
+   being sampled (``style_strides``: its (C)VAE samples over its durations, with
+   ``consistent`` applied), so slow, short-stepping styles take more steps;
 2. every step is sampled from its (C)VAE: z ~ N(0, I) -> VAE decoder -> conv decoder ->
    un-normalise (``sample_clips``), and gets a duration from the style's duration model;
    without a path, all steps of one primitive are drawn in one batched call;
@@ -165,10 +167,37 @@ def typical_strides(library: Library, action: str) -> dict:
     return out
 
 
-def steps_for_path(library: Library, action: str, length: float) -> int:
-    """Number of primitives whose typical strides cover a path of `length` metres."""
+STRIDE_SAMPLES = 64  # samples per primitive to estimate a style's stride along a path
+
+
+def style_strides(library: Library, action: str, style: str = NEUTRAL, consistent: bool = False,
+                  n: int = STRIDE_SAMPLES, seed: int = 0) -> dict:
+    """Median root displacement (m) of each primitive as sampled for `style`: n clips from
+    its (C)VAE played over durations from the style's duration model (with
+    ``consistent_velocities`` when `consistent`), the way ``generate_motion`` makes them.
+    Slow styles (old, tired, ...) step shorter than the neutral training clips."""
+    rng = np.random.default_rng([int(seed) & 0x7FFFFFFF, 0x5717])
+    out = {}
+    for k, name in enumerate(library.primitive_names(action)):
+        clips = sample_clips(library, name, style, n, int(rng.integers(0, 2**62)))
+        d = library.duration_model(name, style).sample(n, rng)
+        if consistent:
+            clips = consistent_velocities(clips, d, name)
+        _, end, _ = integrate_root(clips, d, (0.0, 0.0), 0.0)
+        out[name] = float(np.median(np.linalg.norm(end, axis=1)))
+    return out
+
+
+def steps_for_path(library: Library, action: str, length: float, style: Optional[str] = None,
+                   consistent: bool = False, seed: int = 0) -> int:
+    """Number of primitives whose strides cover a path of `length` metres: the strides of
+    `style` as sampled (``style_strides``), or without a style the training clips'
+    (``typical_strides``)."""
     g = library.graph(action)
-    stride = typical_strides(library, action)
+    if style is None:
+        stride = typical_strides(library, action)
+    else:
+        stride = style_strides(library, action, style, consistent=consistent, seed=seed)
     begin = np.mean([stride[b] for b in g.begin]) if g.begin else 0.0
     end = np.mean([stride[e] for e in g.end]) if g.end else 0.0
     steady = [v for k, v in stride.items() if k not in g.begin and k not in g.end]
@@ -192,7 +221,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     poly = None
     if path is not None:
         poly = Polyline(path_polyline(path))
-        steps = steps_for_path(library, action, poly.length)
+        steps = steps_for_path(library, action, poly.length, style=style,
+                               consistent=consistent, seed=seed)
         start_pos, start_heading = poly.p[0].copy(), poly.point(0.0)[1]
         n_cand = DEFAULT_CANDIDATES if candidates is None else int(candidates)
     else:
