@@ -7,7 +7,9 @@
    graph admits no walk of exactly ``steps`` (``len(result.primitives)`` tells); along a
    ``path`` the number of steps follows from the path length and the stride of the style
    being sampled (``style_strides``: its (C)VAE samples over its durations, with
-   ``consistent`` applied), so slow, short-stepping styles take more steps;
+   ``consistent`` applied), so slow, short-stepping styles take more steps; when the walk
+   is about to end with more than an end step and a steady step of path left, it inserts
+   another pair of steady steps first;
 2. every step is sampled from its (C)VAE: z ~ N(0, I) -> VAE decoder -> conv decoder ->
    un-normalise (``sample_clips``), and gets a duration from the style's duration model;
    without a path, all steps of one primitive are drawn in one batched call;
@@ -188,20 +190,28 @@ def style_strides(library: Library, action: str, style: str = NEUTRAL, consisten
     return out
 
 
+def _stride_summary(g, stride: dict) -> Tuple[float, float, float]:
+    """(begin, end, steady) mean strides (m) of a graph's primitives."""
+    begin = float(np.mean([stride[b] for b in g.begin])) if g.begin else 0.0
+    end = float(np.mean([stride[e] for e in g.end])) if g.end else 0.0
+    steady = [v for k, v in stride.items() if k not in g.begin and k not in g.end]
+    ds = max(float(np.mean(steady)) if steady else max(begin, end, 0.3), 0.05)
+    return begin, end, ds
+
+
 def steps_for_path(library: Library, action: str, length: float, style: Optional[str] = None,
-                   consistent: bool = False, seed: int = 0) -> int:
-    """Number of primitives whose strides cover a path of `length` metres: the strides of
-    `style` as sampled (``style_strides``), or without a style the training clips'
-    (``typical_strides``)."""
+                   consistent: bool = False, seed: int = 0, strides: Optional[dict] = None) -> int:
+    """Number of primitives whose strides cover a path of `length` metres: `strides`, or the
+    strides of `style` as sampled (``style_strides``), or without a style the training
+    clips' (``typical_strides``)."""
     g = library.graph(action)
-    if style is None:
+    if strides is not None:
+        stride = strides
+    elif style is None:
         stride = typical_strides(library, action)
     else:
         stride = style_strides(library, action, style, consistent=consistent, seed=seed)
-    begin = np.mean([stride[b] for b in g.begin]) if g.begin else 0.0
-    end = np.mean([stride[e] for e in g.end]) if g.end else 0.0
-    steady = [v for k, v in stride.items() if k not in g.begin and k not in g.end]
-    ds = max(float(np.mean(steady)) if steady else max(begin, end, 0.3), 0.05)
+    begin, end, ds = _stride_summary(g, stride)
     want = 2 + max(0, int(round((length - begin - end) / ds)))
     lengths = g.possible_lengths(max(want + 6, 8))
     if not lengths:
@@ -221,8 +231,9 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     poly = None
     if path is not None:
         poly = Polyline(path_polyline(path))
-        steps = steps_for_path(library, action, poly.length, style=style,
-                               consistent=consistent, seed=seed)
+        strides = style_strides(library, action, style, consistent=consistent, seed=seed)
+        steps = steps_for_path(library, action, poly.length, strides=strides)
+        _, end_stride, steady_stride = _stride_summary(graph, strides)
         start_pos, start_heading = poly.p[0].copy(), poly.point(0.0)[1]
         n_cand = DEFAULT_CANDIDATES if candidates is None else int(candidates)
     else:
@@ -254,7 +265,19 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     else:
         pos, head = np.asarray(start_pos, dtype=np.float64), float(start_heading)
         s_done = 0.0
-        for i, name in enumerate(walk):
+        i = 0
+        while i < len(walk):
+            if poly is not None and i == len(walk) - 1 and i >= 2 and len(walk) < 4 * steps + 8:
+                # about to end: if more than an end step and a steady step of path remain
+                # (the sampled steps came out shorter than estimated), walk one more pair of
+                # steady steps first (same feet, so the end primitive still follows)
+                a, b = walk[i - 2], walk[i - 1]
+                if (poly.length - s_done > end_stride + steady_stride
+                        and a not in graph.begin and b not in graph.begin
+                        and a in graph.successors(b) and b in graph.successors(a)):
+                    walk[i:i] = [a, b]
+                    seeds = np.concatenate([seeds, rng.integers(0, 2**62, size=2)])
+            name = walk[i]
             batch = sample_clips(library, name, style, n_cand, int(seeds[i]))
             d = library.duration_model(name, style).sample(n_cand, rng)
             if consistent:
@@ -273,6 +296,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
             pos, head = ends[k], float(heads[k])
             if poly is not None:
                 s_done = float(poly.distance(pos[None])[1][0])
+            i += 1
 
     resampled = [resample(c, _clip_frames(d, ft)) for c, d in zip(chosen, durations)]
     feats, spans = stitch(resampled, blend=blend)
