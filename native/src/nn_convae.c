@@ -57,7 +57,7 @@
 struct ls_convae {
     ls_convae_config cfg;
     size_t n_params, we, be, wd, bd; /* offsets: We [F,K,C], be [F], Wd [C,K,F], bd [C] */
-    float *params, *grads, *adam_m, *adam_v;
+    ls_param_state ps; /* params, grads, Adam moments: one allocation each */
     int holden; /* internal: Holden's random-slot un-pooling in training */
     /* training buffers, kept from one *_train call to the next (allocated
      * when a call needs a bigger batch or another un-pooling mode) */
@@ -122,18 +122,14 @@ int ls_convae_create(ls_convae **out, const ls_convae_config *cfg, uint64_t seed
     m->wd = m->be + F;
     m->bd = m->wd + C * K * F;
     m->n_params = m->bd + C;
-    m->params = calloc(m->n_params, sizeof(float));
-    m->grads = calloc(m->n_params, sizeof(float));
-    m->adam_m = calloc(m->n_params, sizeof(float));
-    m->adam_v = calloc(m->n_params, sizeof(float));
-    if (!m->params || !m->grads || !m->adam_m || !m->adam_v) {
+    if (ls_param_state_alloc(&m->ps, m->n_params) != LS_OK) {
         ls_convae_free(m);
         return ls_error_set(err, LS_ERR_NOMEM, "ls_convae_create: cannot allocate parameters");
     }
     ls_rng r;
     ls_rng_seed(&r, seed);
-    ls_xavier_init(m->params + m->we, (int)F, (int)(K * C), (int)(K * C), (int)(K * F), &r);
-    ls_xavier_init(m->params + m->wd, (int)C, (int)(K * F), (int)(K * F), (int)(K * C), &r);
+    ls_xavier_init(m->ps.params + m->we, (int)F, (int)(K * C), (int)(K * C), (int)(K * F), &r);
+    ls_xavier_init(m->ps.params + m->wd, (int)C, (int)(K * F), (int)(K * F), (int)(K * C), &r);
     *out = m;
     return LS_OK;
 }
@@ -147,17 +143,14 @@ void ls_convae_free(ls_convae *m)
         work_free(m->work);
         free(m->work);
     }
-    free(m->params);
-    free(m->grads);
-    free(m->adam_m);
-    free(m->adam_v);
+    ls_param_state_free(&m->ps);
     free(m);
 }
 
 const ls_convae_config *ls_convae_get_config(const ls_convae *m) { return m ? &m->cfg : NULL; }
 size_t ls_convae_num_params(const ls_convae *m) { return m ? m->n_params : 0; }
-float *ls_convae_params(ls_convae *m) { return m ? m->params : NULL; }
-const float *ls_convae_output_bias(const ls_convae *m) { return m->params + m->bd; }
+float *ls_convae_params(ls_convae *m) { return m ? m->ps.params : NULL; }
+const float *ls_convae_output_bias(const ls_convae *m) { return m->ps.params + m->bd; }
 
 double ls_convae_decode_flops(const ls_convae *m)
 {
@@ -237,7 +230,7 @@ static void encode_batch(const ls_convae *m, const float *x, int B, float *xcols
     for (int c0 = 0; c0 < B; c0 += CC) {
         int cb = B - c0 < CC ? B - c0 : CC;
         ls_conv1d_forward(h + (size_t)c0 * T * F, xcols, x + (size_t)c0 * T * C,
-                          m->params + m->we, m->params + m->be, cb, T, C, F, K);
+                          m->ps.params + m->we, m->ps.params + m->be, cb, T, C, F, K);
     }
     ls_relu_forward(h, h, (size_t)B * T * F);
     ls_maxpool2_forward(y, arg, h, B, T, F);
@@ -298,11 +291,11 @@ int ls_convae_decode(const ls_convae *m, const float *y, int n, float *x, int th
     }
     ls_set_threads(threads);
     /* Holden's scheme synthesises with the repeat halved */
-    poly_weights(V, m->params + m->wd, C, F, K, m->holden ? 0.5f : 1.0f);
+    poly_weights(V, m->ps.params + m->wd, C, F, K, m->holden ? 0.5f : 1.0f);
     for (int i0 = 0; i0 < n; i0 += ENC_CHUNK) {
         int b = n - i0 < ENC_CHUNK ? n - i0 : ENC_CHUNK;
         poly_decode(x + (size_t)i0 * T * C, ycols, y + (size_t)i0 * S * F, V,
-                    m->params + m->bd, b, S, C, F, NJ);
+                    m->ps.params + m->bd, b, S, C, F, NJ);
     }
     free(V), free(ycols);
     return LS_OK;
@@ -384,7 +377,7 @@ static convae_work *get_work(ls_convae *m, int B)
     return w;
 }
 
-/* One training step's forward, loss and backward (gradients into m->grads).
+/* One training step's forward, loss and backward (gradients into m->ps.grads).
  * Returns the reconstruction loss. */
 static double train_step(ls_convae *m, convae_work *w, int B, ls_rng *r)
 {
@@ -392,18 +385,18 @@ static double train_step(ls_convae *m, convae_work *w, int B, ls_rng *r)
     int T = c->window, C = c->channels, F = c->filters, K = c->kernel, S = T / 2;
     int NJ = 2 * poly_half(K) + 1;
     size_t nx = (size_t)B * T * C;
-    float *g = m->grads;
+    float *g = m->ps.grads;
     /* encoder */
     ls_dropout_forward(w->xd, w->mask, w->xb, nx, c->dropout, r);
     encode_batch(m, w->xd, B, w->xcols, w->h, w->y, w->arg);
     /* decoder */
     if (!m->holden) {
-        poly_weights(w->V, m->params + m->wd, C, F, K, 1.0f);
-        poly_decode(w->out, w->ycols, w->y, w->V, m->params + m->bd, B, S, C, F, NJ);
+        poly_weights(w->V, m->ps.params + m->wd, C, F, K, 1.0f);
+        poly_decode(w->out, w->ycols, w->y, w->V, m->ps.params + m->bd, B, S, C, F, NJ);
     } else {
         for (size_t i = 0; i < (size_t)B * S * F; i++) w->slot[i] = (uint8_t)(ls_rng_u64(r) >> 63);
         ls_unpool_slot_forward(w->u, w->y, w->slot, B, S, F);
-        ls_conv1d_forward(w->out, w->ucols, w->u, m->params + m->wd, m->params + m->bd, B, T, F, C,
+        ls_conv1d_forward(w->out, w->ucols, w->u, m->ps.params + m->wd, m->ps.params + m->bd, B, T, F, C,
                           K);
     }
     memset(w->dout, 0, sizeof(float) * nx);
@@ -433,7 +426,7 @@ static double train_step(ls_convae *m, convae_work *w, int B, ls_rng *r)
     } else {
         memset(w->dh, 0, sizeof(float) * (size_t)B * T * F); /* du */
         ls_conv1d_backward(w->dh, g + m->wd, g + m->bd, w->dcols, w->dout, w->ucols,
-                           m->params + m->wd, B, T, F, C, K);
+                           m->ps.params + m->wd, B, T, F, C, K);
         ls_unpool_slot_backward(w->dy, w->dh, w->slot, B, S, F);
     }
     /* encoder backward: through the selected rows of the max pool and ReLU */
@@ -491,8 +484,7 @@ int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *
     if (history)
         for (int i = 0; i < tc->epochs; i++) history[i] = NAN;
     ls_set_threads(tc->threads);
-    memset(m->adam_m, 0, sizeof(float) * m->n_params);
-    memset(m->adam_v, 0, sizeof(float) * m->n_params);
+    ls_param_state_reset_adam(&m->ps, m->n_params);
     ls_adam opt = {tc->learning_rate, tc->beta1, tc->beta2, tc->eps, 0};
     ls_rng r;
     ls_rng_seed(&r, tc->seed);
@@ -515,7 +507,7 @@ int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *
             }
             /* the gradient must be finite, and without clipping small enough
              * that Adam's squares stay finite */
-            double ss = ls_sumsq(m->grads, m->n_params);
+            double ss = ls_sumsq(m->ps.grads, m->n_params);
             if (!isfinite(ss) || (!(tc->grad_clip > 0.0f) && ss > 1e36)) {
                 rc = ls_error_set(err, LS_ERR_NUMERIC,
                                   "ls_convae_train: epoch %d step %d: the gradient is not finite "
@@ -527,14 +519,14 @@ int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *
             float gs = ls_clip_scale(ss, tc->grad_clip);
             ls_adam_step sw = ls_adam_coeffs(&opt, t, gs, tc->weight_decay_l1);
             ls_adam_step sb = ls_adam_coeffs(&opt, t, gs, 0.0f);
-            ls_adam_update(m->params + m->we, m->grads + m->we, m->adam_m + m->we,
-                           m->adam_v + m->we, m->be - m->we, &sw);
-            ls_adam_update(m->params + m->be, m->grads + m->be, m->adam_m + m->be,
-                           m->adam_v + m->be, m->wd - m->be, &sb);
-            ls_adam_update(m->params + m->wd, m->grads + m->wd, m->adam_m + m->wd,
-                           m->adam_v + m->wd, m->bd - m->wd, &sw);
-            ls_adam_update(m->params + m->bd, m->grads + m->bd, m->adam_m + m->bd,
-                           m->adam_v + m->bd, m->n_params - m->bd, &sb);
+            ls_adam_update(m->ps.params + m->we, m->ps.grads + m->we, m->ps.adam_m + m->we,
+                           m->ps.adam_v + m->we, m->be - m->we, &sw);
+            ls_adam_update(m->ps.params + m->be, m->ps.grads + m->be, m->ps.adam_m + m->be,
+                           m->ps.adam_v + m->be, m->wd - m->be, &sb);
+            ls_adam_update(m->ps.params + m->wd, m->ps.grads + m->wd, m->ps.adam_m + m->wd,
+                           m->ps.adam_v + m->wd, m->bd - m->wd, &sw);
+            ls_adam_update(m->ps.params + m->bd, m->ps.grads + m->bd, m->ps.adam_m + m->bd,
+                           m->ps.adam_v + m->bd, m->n_params - m->bd, &sb);
             sum += loss * bsz;
             float lv = (float)loss;
             if (progress && progress(user, e, s, steps, &lv, 1)) {
@@ -568,6 +560,6 @@ double ls_convae_loss_grad(ls_convae *m, const float *x, int B, float *grads)
     memcpy(w.xb, x, sizeof(float) * (size_t)B * m->cfg.window * m->cfg.channels);
     double loss = train_step(m, &w, B, &r);
     m->cfg.dropout = p;
-    if (grads) memcpy(grads, m->grads, sizeof(float) * m->n_params);
+    if (grads) memcpy(grads, m->ps.grads, sizeof(float) * m->n_params);
     return loss;
 }

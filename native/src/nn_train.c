@@ -3,6 +3,7 @@
 #include "nn_train.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 void ls_train_config_default(ls_train_config *tc)
@@ -51,6 +52,34 @@ int ls_train_config_check(const ls_train_config *tc, const char *who, ls_error *
         return ls_error_set(err, LS_ERR_VALUE, "%s: threads must be in 1..256, got %d", who,
                             tc->threads);
     return LS_OK;
+}
+
+int ls_param_state_alloc(ls_param_state *ps, size_t n)
+{
+    ps->params = calloc(n, sizeof(float));
+    ps->grads = calloc(n, sizeof(float));
+    ps->adam_m = calloc(n, sizeof(float));
+    ps->adam_v = calloc(n, sizeof(float));
+    if (!ps->params || !ps->grads || !ps->adam_m || !ps->adam_v) {
+        ls_param_state_free(ps);
+        return LS_ERR_NOMEM;
+    }
+    return LS_OK;
+}
+
+void ls_param_state_free(ls_param_state *ps)
+{
+    free(ps->params);
+    free(ps->grads);
+    free(ps->adam_m);
+    free(ps->adam_v);
+    ps->params = ps->grads = ps->adam_m = ps->adam_v = NULL;
+}
+
+void ls_param_state_reset_adam(ls_param_state *ps, size_t n)
+{
+    memset(ps->adam_m, 0, sizeof(float) * n);
+    memset(ps->adam_v, 0, sizeof(float) * n);
 }
 
 long ls_first_nonfinite(const float *x, size_t n)

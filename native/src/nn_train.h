@@ -5,6 +5,19 @@
 #include "ls_nn.h"
 #include "nn_layers.h"
 
+/* A model's trainable state: parameters, gradients and Adam's two moments, each
+ * one allocation of n floats (all zero after ls_param_state_alloc). */
+typedef struct ls_param_state {
+    float *params, *grads, *adam_m, *adam_v;
+} ls_param_state;
+
+/* Allocate the four buffers of n floats; on failure frees what it got and returns
+ * LS_ERR_NOMEM (no message: the caller names itself). */
+int ls_param_state_alloc(ls_param_state *ps, size_t n);
+void ls_param_state_free(ls_param_state *ps);
+/* Zero Adam's moments: a fresh optimiser for a new training call. */
+void ls_param_state_reset_adam(ls_param_state *ps, size_t n);
+
 /* Check the fields of a training configuration; `who` names the caller in
  * the error message. */
 int ls_train_config_check(const ls_train_config *tc, const char *who, ls_error *err);

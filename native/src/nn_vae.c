@@ -61,7 +61,7 @@ struct ls_vae {
     /* layer indices: encoder 0..n-1, mu n, logvar n+1, decoder n+2..2n+1, output 2n+2 */
     vae_layer layer[MAX_LAYERS];
     size_t n_params;
-    float *params, *grads, *adam_m, *adam_v;
+    ls_param_state ps; /* params, grads, Adam moments: one allocation each */
     /* training buffers, kept from one ls_vae_train call to the next
      * (allocated again when a call needs another batch shape) */
     struct vae_work *work;
@@ -142,11 +142,7 @@ int ls_vae_create(ls_vae **out, const ls_vae_config *cfg, uint64_t seed, ls_erro
     m->cfg = *cfg;
     for (int i = cfg->n_hidden; i < LS_VAE_MAX_HIDDEN; i++) m->cfg.hidden[i] = 0;
     build_layers(m);
-    m->params = calloc(m->n_params, sizeof(float));
-    m->grads = calloc(m->n_params, sizeof(float));
-    m->adam_m = calloc(m->n_params, sizeof(float));
-    m->adam_v = calloc(m->n_params, sizeof(float));
-    if (!m->params || !m->grads || !m->adam_m || !m->adam_v) {
+    if (ls_param_state_alloc(&m->ps, m->n_params) != LS_OK) {
         size_t np = m->n_params;
         ls_vae_free(m);
         return ls_error_set(err, LS_ERR_NOMEM, "ls_vae_create: cannot allocate %zu parameters",
@@ -156,7 +152,7 @@ int ls_vae_create(ls_vae **out, const ls_vae_config *cfg, uint64_t seed, ls_erro
     ls_rng_seed(&r, seed);
     for (int i = 0; i < m->n_layers; i++) {
         vae_layer *l = &m->layer[i];
-        ls_xavier_init(m->params + l->w, l->out, l->in, l->in, l->out, &r);
+        ls_xavier_init(m->ps.params + l->w, l->out, l->in, l->in, l->out, &r);
     }
     *out = m;
     return LS_OK;
@@ -168,16 +164,13 @@ void ls_vae_free(ls_vae *m)
 {
     if (!m) return;
     work_free(m->work);
-    free(m->params);
-    free(m->grads);
-    free(m->adam_m);
-    free(m->adam_v);
+    ls_param_state_free(&m->ps);
     free(m);
 }
 
 const ls_vae_config *ls_vae_get_config(const ls_vae *m) { return m ? &m->cfg : NULL; }
 size_t ls_vae_num_params(const ls_vae *m) { return m ? m->n_params : 0; }
-float *ls_vae_params(ls_vae *m) { return m ? m->params : NULL; }
+float *ls_vae_params(ls_vae *m) { return m ? m->ps.params : NULL; }
 
 static int same_config(const ls_vae_config *a, const ls_vae_config *b)
 {
@@ -194,7 +187,7 @@ int ls_vae_copy_params(ls_vae *dst, const ls_vae *src, ls_error *err)
     if (!same_config(&dst->cfg, &src->cfg))
         return ls_error_set(err, LS_ERR_VALUE,
                             "ls_vae_copy_params: the models' configurations differ");
-    if (dst != src) memcpy(dst->params, src->params, sizeof(float) * dst->n_params);
+    if (dst != src) memcpy(dst->ps.params, src->ps.params, sizeof(float) * dst->n_params);
     return LS_OK;
 }
 
@@ -208,7 +201,7 @@ static void tanh_inplace(float *x, size_t n)
 static void layer_forward(const ls_vae *m, int li, float *y, const float *x, int rows)
 {
     const vae_layer *l = &m->layer[li];
-    ls_dense_forward(y, x, m->params + l->w, m->params + l->b, rows, l->in, l->out);
+    ls_dense_forward(y, x, m->ps.params + l->w, m->ps.params + l->b, rows, l->in, l->out);
 }
 
 /* Decoder forward on rows latents z; act[j] receive the hidden activations
@@ -413,7 +406,7 @@ static vae_work *get_work(ls_vae *m, int B, int P, size_t gws)
 
 /* How a layer's parameter gradient is consumed. */
 typedef struct grad_sink {
-    int fused;            /* 1: Adam per block now; 0: store in m->grads */
+    int fused;            /* 1: Adam per block now; 0: store in m->ps.grads */
     ls_adam_step step;    /* for fused */
 } grad_sink;
 
@@ -427,7 +420,7 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
 {
     const vae_layer *l = &m->layer[li];
     int in = l->in, out = l->out;
-    float *gb = sink->fused ? block + BLOCK_FLOATS : m->grads + l->b;
+    float *gb = sink->fused ? block + BLOCK_FLOATS : m->ps.grads + l->b;
     memset(gb, 0, sizeof(float) * out);
     for (int r = 0; r < rows; r++) {
         const float *d = dy + (size_t)r * out;
@@ -435,12 +428,12 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
     }
     if (!sink->fused) {
         cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, out, in, rows, 1.0f, dy, out, x, in,
-                    0.0f, m->grads + l->w, in);
+                    0.0f, m->ps.grads + l->w, in);
         return;
     }
     ls_adam_step bs = sink->step;
     bs.l1 = 0.0f; /* no penalty on biases */
-    ls_adam_update(m->params + l->b, gb, m->adam_m + l->b, m->adam_v + l->b, (size_t)out, &bs);
+    ls_adam_update(m->ps.params + l->b, gb, m->ps.adam_m + l->b, m->ps.adam_v + l->b, (size_t)out, &bs);
     if (in <= BLOCK_FLOATS && (out >= in || out * 8 > BLOCK_FLOATS)) {
         int rb = BLOCK_FLOATS / in;
         for (int r0 = 0; r0 < out; r0 += rb) {
@@ -448,7 +441,7 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
             size_t o = l->w + (size_t)r0 * in;
             cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, nr, in, rows, 1.0f, dy + r0, out,
                         x, in, 0.0f, block, in);
-            ls_adam_update(m->params + o, block, m->adam_m + o, m->adam_v + o, (size_t)nr * in,
+            ls_adam_update(m->ps.params + o, block, m->ps.adam_m + o, m->ps.adam_v + o, (size_t)nr * in,
                            &sink->step);
         }
     } else if (out * 8 <= BLOCK_FLOATS) {
@@ -459,7 +452,7 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
             cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, out, nc, rows, 1.0f, dy, out,
                         x + c0, in, 0.0f, block, nc);
             size_t o = l->w + c0;
-            ls_adam_update_2d(m->params + o, block, m->adam_m + o, m->adam_v + o, out, nc, in, nc,
+            ls_adam_update_2d(m->ps.params + o, block, m->ps.adam_m + o, m->ps.adam_v + o, out, nc, in, nc,
                               &sink->step);
         }
     } else {
@@ -470,7 +463,7 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
                 cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, 1, nc, rows, 1.0f, dy + r0,
                             out, x + c0, in, 0.0f, block, nc);
                 size_t o = l->w + (size_t)r0 * in + c0;
-                ls_adam_update(m->params + o, block, m->adam_m + o, m->adam_v + o, (size_t)nc,
+                ls_adam_update(m->ps.params + o, block, m->ps.adam_m + o, m->ps.adam_v + o, (size_t)nc,
                                &sink->step);
             }
     }
@@ -482,7 +475,7 @@ static void layer_input_grad(const ls_vae *m, int li, const float *dy, int rows,
 {
     const vae_layer *l = &m->layer[li];
     cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows, l->in, l->out, 1.0f, dy, l->out,
-                m->params + l->w, l->in, acc ? 1.0f : 0.0f, dx, l->in);
+                m->ps.params + l->w, l->in, acc ? 1.0f : 0.0f, dx, l->in);
 }
 
 static void tanh_grad_inplace(float *g, const float *y, size_t n)
@@ -640,10 +633,10 @@ static int batch_backward_update(ls_vae *m, vae_work *w, int B, const ls_adam *o
         layer_param_grads(m, li, dy, x, rows, w->block, &sink);
     }
     if (sink.fused) return LS_OK;
-    double ss = ls_sumsq(m->grads, m->n_params);
+    double ss = ls_sumsq(m->ps.grads, m->n_params);
     if (!isfinite(ss) || (!(clip > 0.0f) && ss > 1e36)) return LS_ERR_NUMERIC;
     ls_adam_step st = ls_adam_coeffs(opt, t, ls_clip_scale(ss, clip), 0.0f);
-    ls_adam_update(m->params, m->grads, m->adam_m, m->adam_v, m->n_params, &st);
+    ls_adam_update(m->ps.params, m->ps.grads, m->ps.adam_m, m->ps.adam_v, m->n_params, &st);
     return LS_OK;
 }
 
@@ -699,8 +692,7 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
     vae_work w = *wp;
     ls_set_threads(tc->threads);
     /* a fresh optimiser per call */
-    memset(m->adam_m, 0, sizeof(float) * m->n_params);
-    memset(m->adam_v, 0, sizeof(float) * m->n_params);
+    ls_param_state_reset_adam(&m->ps, m->n_params);
     ls_adam opt = {tc->learning_rate, tc->beta1, tc->beta2, tc->eps, 0};
     ls_rng r;
     ls_rng_seed(&r, tc->seed);
@@ -778,7 +770,7 @@ double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
             layer_io(m, &w, li, &dy, &xi, &rows);
             layer_param_grads(m, li, dy, xi, rows, w.block, &sink);
         }
-        memcpy(grads, m->grads, sizeof(float) * m->n_params);
+        memcpy(grads, m->ps.grads, sizeof(float) * m->n_params);
     }
     return loss;
 }
@@ -828,7 +820,7 @@ int ls_motion_decode_path(const ls_vae *vae, const ls_convae *ae, const float *z
     float *zb = buf + act_size, *feat = zb + (size_t)CHUNK * L;
     const vae_layer *lo = &vae->layer[2 * n_h + 2];
     if (compose) {
-        const float *Wo = vae->params + lo->w, *bo = vae->params + lo->b;
+        const float *Wo = vae->ps.params + lo->w, *bo = vae->ps.params + lo->b;
         for (int h = 0; h < H; h++)
             for (int d = 0; d < D; d++) maps[(size_t)h * D + d] = Wo[(size_t)d * H + h];
         memcpy(maps + (size_t)H * D, bo, sizeof(float) * D);
