@@ -32,6 +32,7 @@
  * 8.2 M parameters read and written: ~200 MB, about 1/5 of the step). */
 #include "ls_nn.h"
 #include "nn_convae.h"
+#include "nn_gemm.h"
 #include "nn_layers.h"
 #include "nn_train.h"
 #include "nn_vae.h"
@@ -198,38 +199,58 @@ static void tanh_inplace(float *x, size_t n)
     for (size_t i = 0; i < n; i++) x[i] = tanhf(x[i]);
 }
 
-static void layer_forward(const ls_vae *m, int li, float *y, const float *x, int rows)
+/* Scratch of the training path's own matrix product (nn_gemm.h), or NULL
+ * for OpenBLAS: two buffers of max(width) x rows floats. */
+typedef struct fast_ws {
+    float *ta, *tb;
+} fast_ws;
+
+/* y [rows, out] = x W^T + b.  Fast path: y^T = W x^T with ls_gemm (W's rows
+ * are contiguous, x^T is small), then transposed back with the bias. */
+static void layer_forward(const ls_vae *m, int li, float *y, const float *x, int rows,
+                          const fast_ws *f)
 {
     const vae_layer *l = &m->layer[li];
-    ls_dense_forward(y, x, m->ps.params + l->w, m->ps.params + l->b, rows, l->in, l->out);
+    const float *W = m->ps.params + l->w, *b = m->ps.params + l->b;
+    if (!f) {
+        ls_dense_forward(y, x, W, b, rows, l->in, l->out);
+        return;
+    }
+    ls_transpose(f->ta, (size_t)rows, x, rows, l->in, (size_t)l->in);
+    ls_gemm(l->out, rows, l->in, W, (size_t)l->in, f->ta, (size_t)rows, f->tb, (size_t)rows, 0);
+    for (int r = 0; r < rows; r++) {
+        float *yr = y + (size_t)r * l->out;
+        for (int j = 0; j < l->out; j++) yr[j] = f->tb[(size_t)j * rows + r] + b[j];
+    }
 }
 
 /* Decoder forward on rows latents z; act[j] receive the hidden activations
  * and out the output. */
-static void decoder_forward(const ls_vae *m, const float *z, int rows, float **act, float *out)
+static void decoder_forward(const ls_vae *m, const float *z, int rows, float **act, float *out,
+                            const fast_ws *f)
 {
     int n = m->cfg.n_hidden;
     const float *x = z;
     for (int j = 0; j < n; j++) {
         int li = n + 2 + j;
-        layer_forward(m, li, act[j], x, rows);
+        layer_forward(m, li, act[j], x, rows, f);
         tanh_inplace(act[j], (size_t)rows * m->layer[li].out);
         x = act[j];
     }
-    layer_forward(m, 2 * n + 2, out, x, rows);
+    layer_forward(m, 2 * n + 2, out, x, rows, f);
 }
 
 static void encoder_forward(const ls_vae *m, const float *x, int rows, float **act, float *mu,
-                            float *logvar)
+                            float *logvar, const fast_ws *f)
 {
     int n = m->cfg.n_hidden;
     for (int i = 0; i < n; i++) {
-        layer_forward(m, i, act[i], x, rows);
+        layer_forward(m, i, act[i], x, rows, f);
         tanh_inplace(act[i], (size_t)rows * m->layer[i].out);
         x = act[i];
     }
-    layer_forward(m, n, mu, x, rows);
-    if (logvar) layer_forward(m, n + 1, logvar, x, rows);
+    layer_forward(m, n, mu, x, rows, f);
+    if (logvar) layer_forward(m, n + 1, logvar, x, rows, f);
 }
 
 /* Decoder hidden layers only: act[n-1] receives the last hidden layer. */
@@ -239,7 +260,7 @@ static void decoder_hidden(const ls_vae *m, const float *z, int rows, float **ac
     const float *x = z;
     for (int j = 0; j < n; j++) {
         int li = n + 2 + j;
-        layer_forward(m, li, act[j], x, rows);
+        layer_forward(m, li, act[j], x, rows, NULL);
         tanh_inplace(act[j], (size_t)rows * m->layer[li].out);
         x = act[j];
     }
@@ -281,7 +302,7 @@ int ls_vae_encode(const ls_vae *m, const float *x, int n, float *mu, float *logv
     for (int r0 = 0; r0 < n; r0 += CHUNK) {
         int rows = n - r0 < CHUNK ? n - r0 : CHUNK;
         encoder_forward(m, x + (size_t)r0 * D, rows, act, mu + (size_t)r0 * L,
-                        logvar ? logvar + (size_t)r0 * L : NULL);
+                        logvar ? logvar + (size_t)r0 * L : NULL, NULL);
     }
     free(buf);
     return LS_OK;
@@ -302,7 +323,7 @@ static int decode_rows(const ls_vae *m, const float *z, ls_rng *seed_rng, int n,
         int rows = n - r0 < CHUNK ? n - r0 : CHUNK;
         const float *zr = z ? z + (size_t)r0 * L : zb;
         if (seed_rng) ls_rng_normal_fill(seed_rng, zb, (size_t)rows * L);
-        decoder_forward(m, zr, rows, act, x + (size_t)r0 * D);
+        decoder_forward(m, zr, rows, act, x + (size_t)r0 * D, NULL);
     }
     free(buf);
     return LS_OK;
@@ -335,6 +356,9 @@ struct vae_work {
     float *dec[LS_VAE_MAX_HIDDEN], *out;
     float *g_out, *g_dec[LS_VAE_MAX_HIDDEN], *g_z, *g_mu, *g_lv, *g_enc[LS_VAE_MAX_HIDDEN];
     float *gram_ws, *block;
+    int fast;    /* 1: products through ls_gemm (AVX-512, one thread) */
+    fast_ws fws; /* its transposes: 2 x max(width) x R floats */
+    float *dyt;  /* a layer's output gradient transposed: max(width) x R */
     float *mem;
 };
 typedef struct vae_work vae_work;
@@ -348,6 +372,8 @@ static int work_alloc(vae_work *w, const ls_vae *m, int B, int P, size_t gws)
                    bias_room + 3 * (size_t)B * L;
     for (int i = 0; i < n_h; i++) total += 2 * (size_t)B * c->hidden[i] + 2 * (size_t)R * c->hidden[i];
     total += gws;
+    size_t wide = (size_t)(D > max_width(m) ? D : max_width(m)) * (size_t)R;
+    total += 3 * wide;
     memset(w, 0, sizeof *w);
     w->B = B;
     w->R = R;
@@ -374,6 +400,9 @@ static int work_alloc(vae_work *w, const ls_vae *m, int B, int P, size_t gws)
     }
     TAKE(w->block, BLOCK_FLOATS + bias_room);
     if (gws) TAKE(w->gram_ws, gws);
+    TAKE(w->fws.ta, wide);
+    TAKE(w->fws.tb, wide);
+    TAKE(w->dyt, wide);
 #undef TAKE
     return LS_OK;
 }
@@ -416,10 +445,12 @@ typedef struct grad_sink {
  * block's gradient goes to the small workspace and its Adam update follows
  * at once, so the weight gradient never travels to memory. */
 static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x, int rows,
-                              float *block, const grad_sink *sink)
+                              float *block, const grad_sink *sink, float *dyt)
 {
     const vae_layer *l = &m->layer[li];
     int in = l->in, out = l->out;
+    /* fast path (dyt given): dW = dy^T x through ls_gemm with dy^T [out, rows] */
+    if (dyt) ls_transpose(dyt, (size_t)rows, dy, rows, out, (size_t)out);
     float *gb = sink->fused ? block + BLOCK_FLOATS : m->ps.grads + l->b;
     memset(gb, 0, sizeof(float) * out);
     for (int r = 0; r < rows; r++) {
@@ -427,8 +458,11 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
         for (int j = 0; j < out; j++) gb[j] += d[j];
     }
     if (!sink->fused) {
-        cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, out, in, rows, 1.0f, dy, out, x, in,
-                    0.0f, m->ps.grads + l->w, in);
+        if (dyt)
+            ls_gemm(out, in, rows, dyt, (size_t)rows, x, (size_t)in, m->ps.grads + l->w, (size_t)in, 0);
+        else
+            cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, out, in, rows, 1.0f, dy, out, x,
+                        in, 0.0f, m->ps.grads + l->w, in);
         return;
     }
     ls_adam_step bs = sink->step;
@@ -439,8 +473,12 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
         for (int r0 = 0; r0 < out; r0 += rb) {
             int nr = out - r0 < rb ? out - r0 : rb;
             size_t o = l->w + (size_t)r0 * in;
-            cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, nr, in, rows, 1.0f, dy + r0, out,
-                        x, in, 0.0f, block, in);
+            if (dyt)
+                ls_gemm(nr, in, rows, dyt + (size_t)r0 * rows, (size_t)rows, x, (size_t)in, block,
+                        (size_t)in, 0);
+            else
+                cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, nr, in, rows, 1.0f, dy + r0,
+                            out, x, in, 0.0f, block, in);
             ls_adam_update(m->ps.params + o, block, m->ps.adam_m + o, m->ps.adam_v + o, (size_t)nr * in,
                            &sink->step);
         }
@@ -449,8 +487,11 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
         int cb = BLOCK_FLOATS / out;
         for (int c0 = 0; c0 < in; c0 += cb) {
             int nc = in - c0 < cb ? in - c0 : cb;
-            cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, out, nc, rows, 1.0f, dy, out,
-                        x + c0, in, 0.0f, block, nc);
+            if (dyt)
+                ls_gemm(out, nc, rows, dyt, (size_t)rows, x + c0, (size_t)in, block, (size_t)nc, 0);
+            else
+                cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, out, nc, rows, 1.0f, dy, out,
+                            x + c0, in, 0.0f, block, nc);
             size_t o = l->w + c0;
             ls_adam_update_2d(m->ps.params + o, block, m->ps.adam_m + o, m->ps.adam_v + o, out, nc, in, nc,
                               &sink->step);
@@ -460,8 +501,12 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
         for (int r0 = 0; r0 < out; r0++)
             for (int c0 = 0; c0 < in; c0 += BLOCK_FLOATS) {
                 int nc = in - c0 < BLOCK_FLOATS ? in - c0 : BLOCK_FLOATS;
-                cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, 1, nc, rows, 1.0f, dy + r0,
-                            out, x + c0, in, 0.0f, block, nc);
+                if (dyt)
+                    ls_gemm(1, nc, rows, dyt + (size_t)r0 * rows, (size_t)rows, x + c0, (size_t)in,
+                            block, (size_t)nc, 0);
+                else
+                    cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, 1, nc, rows, 1.0f,
+                                dy + r0, out, x + c0, in, 0.0f, block, nc);
                 size_t o = l->w + (size_t)r0 * in + c0;
                 ls_adam_update(m->ps.params + o, block, m->ps.adam_m + o, m->ps.adam_v + o, (size_t)nc,
                                &sink->step);
@@ -471,9 +516,14 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
 
 /* dx [rows, in] = (or += when acc) dy [rows, out] W of layer li. */
 static void layer_input_grad(const ls_vae *m, int li, const float *dy, int rows, float *dx,
-                             int acc)
+                             int acc, int fast)
 {
     const vae_layer *l = &m->layer[li];
+    if (fast) {
+        ls_gemm(rows, l->in, l->out, dy, (size_t)l->out, m->ps.params + l->w, (size_t)l->in, dx,
+                (size_t)l->in, acc);
+        return;
+    }
     cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows, l->in, l->out, 1.0f, dy, l->out,
                 m->ps.params + l->w, l->in, acc ? 1.0f : 0.0f, dx, l->in);
 }
@@ -496,13 +546,13 @@ static step_losses batch_forward(ls_vae *m, vae_work *w, int B, int P,
     const ls_vae_config *c = &m->cfg;
     int L = c->latent, D = c->input_dim, R = B + P;
     step_losses s = {0, 0, 0, 0};
-    encoder_forward(m, w->xb, B, w->enc, w->mu, w->lv);
+    encoder_forward(m, w->xb, B, w->enc, w->mu, w->lv, w->fast ? &w->fws : NULL);
     if (eps) memcpy(w->eps, eps, sizeof(float) * (size_t)R * L);
     else ls_rng_normal_fill(r, w->eps, (size_t)R * L);
     for (size_t i = 0; i < (size_t)B * L; i++)
         w->z[i] = w->mu[i] + expf(0.5f * w->lv[i]) * w->eps[i];
     memcpy(w->z + (size_t)B * L, w->eps + (size_t)B * L, sizeof(float) * (size_t)P * L);
-    decoder_forward(m, w->z, R, w->dec, w->out);
+    decoder_forward(m, w->z, R, w->dec, w->out, w->fast ? &w->fws : NULL);
     memset(w->g_out, 0, sizeof(float) * (size_t)R * D);
     s.rec = ls_mse_loss(w->g_out, w->out, w->xb, B, (size_t)D, 1.0f);
     memset(w->g_mu, 0, sizeof(float) * (size_t)B * L);
@@ -548,7 +598,7 @@ static void backward_activations(ls_vae *m, vae_work *w, int B)
     for (int j = n; j >= 0; j--) {
         int li = n + 2 + j;
         float *dx = j == 0 ? w->g_z : w->g_dec[j - 1];
-        layer_input_grad(m, li, dy, j == 0 ? B : R, dx, 0);
+        layer_input_grad(m, li, dy, j == 0 ? B : R, dx, 0, w->fast);
         if (j > 0) tanh_grad_inplace(dx, w->dec[j - 1], (size_t)R * m->layer[li].in);
         dy = dx;
     }
@@ -559,11 +609,11 @@ static void backward_activations(ls_vae *m, vae_work *w, int B)
         w->g_lv[i] += gz * w->eps[i] * 0.5f * expf(0.5f * w->lv[i]);
     }
     float *gh = w->g_enc[n - 1];
-    layer_input_grad(m, n, w->g_mu, B, gh, 0);
-    layer_input_grad(m, n + 1, w->g_lv, B, gh, 1);
+    layer_input_grad(m, n, w->g_mu, B, gh, 0, w->fast);
+    layer_input_grad(m, n + 1, w->g_lv, B, gh, 1, w->fast);
     tanh_grad_inplace(gh, w->enc[n - 1], (size_t)B * c->hidden[n - 1]);
     for (int i = n - 1; i >= 1; i--) {
-        layer_input_grad(m, i, w->g_enc[i], B, w->g_enc[i - 1], 0);
+        layer_input_grad(m, i, w->g_enc[i], B, w->g_enc[i - 1], 0, w->fast);
         tanh_grad_inplace(w->g_enc[i - 1], w->enc[i - 1], (size_t)B * c->hidden[i - 1]);
     }
 }
@@ -630,7 +680,7 @@ static int batch_backward_update(ls_vae *m, vae_work *w, int B, const ls_adam *o
         const float *dy, *x;
         int rows;
         layer_io(m, w, li, &dy, &x, &rows);
-        layer_param_grads(m, li, dy, x, rows, w->block, &sink);
+        layer_param_grads(m, li, dy, x, rows, w->block, &sink, w->fast ? w->dyt : NULL);
     }
     if (sink.fused) return LS_OK;
     double ss = ls_sumsq(m->ps.grads, m->n_params);
@@ -691,6 +741,9 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
     }
     vae_work w = *wp;
     ls_set_threads(tc->threads);
+    /* our own product for one thread on AVX-512 CPUs (2x OpenBLAS's pinned
+     * Haswell kernels on these thin shapes); OpenBLAS's threads otherwise */
+    w.fast = tc->threads == 1 && ls_gemm_available();
     /* a fresh optimiser per call */
     ls_param_state_reset_adam(&m->ps, m->n_params);
     ls_adam opt = {tc->learning_rate, tc->beta1, tc->beta2, tc->eps, 0};
@@ -752,11 +805,18 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
 double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
                         const ls_style_target *style, float *grads)
 {
+    return ls_vae_loss_grad_path(m, x, B, eps, style, grads, ls_gemm_available());
+}
+
+double ls_vae_loss_grad_path(ls_vae *m, const float *x, int B, const float *eps,
+                             const ls_style_target *style, float *grads, int fast)
+{
     int P = style ? style->prior_samples : 0, D = m->cfg.input_dim;
     size_t gws = style ? ls_gram_loss_ws(B + P, style->time, style->channels) : 0;
     vae_work *wp = get_work(m, B, P, gws);
     if (!wp) return NAN;
     vae_work w = *wp;
+    w.fast = fast && ls_gemm_available();
     memcpy(w.xb, x, sizeof(float) * (size_t)B * D);
     step_losses sl = batch_forward(m, &w, B, P, style, NULL, eps);
     double loss = sl.total;
@@ -768,7 +828,7 @@ double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
             const float *dy, *xi;
             int rows;
             layer_io(m, &w, li, &dy, &xi, &rows);
-            layer_param_grads(m, li, dy, xi, rows, w.block, &sink);
+            layer_param_grads(m, li, dy, xi, rows, w.block, &sink, w.fast ? w.dyt : NULL);
         }
         memcpy(grads, m->ps.grads, sizeof(float) * m->n_params);
     }
@@ -844,7 +904,7 @@ int ls_motion_decode_path(const ls_vae *vae, const ls_convae *ae, const float *z
             cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows, (int)TC, H, 1.0f,
                         act[n_h - 1], H, mt, (int)TC, 1.0f, xr, (int)TC);
         } else {
-            decoder_forward(vae, zr, rows, act, feat);
+            decoder_forward(vae, zr, rows, act, feat, NULL);
             rc = ls_convae_decode(ae, feat, rows, xr, threads, err);
             if (rc) goto done;
         }

@@ -8,6 +8,10 @@
  * its gradient w.r.t. all parameters into grads (may be NULL). */
 double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
                         const ls_style_target *style, float *grads);
+/* The same with the matrix products forced: fast = 1 uses ls_gemm (when the
+ * CPU has AVX-512; ls_vae_loss_grad does whenever it can), 0 OpenBLAS. */
+double ls_vae_loss_grad_path(ls_vae *m, const float *x, int B, const float *eps,
+                             const ls_style_target *style, float *grads, int fast);
 
 /* ls_decode_motion / ls_sample_motion with the path forced: 0 decodes the
  * feature maps and then the motion, 1 composes the VAE's linear output layer
