@@ -121,3 +121,41 @@ def test_empties_and_whole_folder():
         assert "bad.bvh" in str(exc)
         result = {'CANCELLED'}
     assert result == {'CANCELLED'} and len(bpy.data.objects) == before
+
+
+def test_default_keys_are_editable_linear_keyframes():
+    """The default layout writes real keyframes (no sampled points): every key LINEAR,
+    frames 1..n, handles on the key itself; a key can be moved and the curve follows."""
+    blutil.enable_addon()
+    motion = blutil.test_skeleton_motion(30, seed=5)
+    path = blutil.temp_dir() / "editable.bvh"
+    bvh.write(path, motion)
+    assert bpy.ops.locostyle.import_bvh(filepath=str(path), units='CM') == {'FINISHED'}
+    action = bpy.data.objects["editable"].animation_data.action
+    varying = [fc for fc in action.fcurves if len(fc.keyframe_points) > 1]
+    assert varying and all(len(fc.sampled_points) == 0 for fc in action.fcurves)
+    for fc in varying:
+        points = fc.keyframe_points
+        n = len(points)
+        assert n == 30
+        co, left, right = (np.empty(2 * n, dtype=np.float32) for _ in range(3))
+        points.foreach_get("co", co)
+        points.foreach_get("handle_left", left)
+        points.foreach_get("handle_right", right)
+        ipo = np.empty(n, dtype=np.int32)
+        points.foreach_get("interpolation", ipo)
+        assert np.array_equal(co[0::2], np.arange(1, 31, dtype=np.float32))
+        assert np.array_equal(left, co) and np.array_equal(right, co)
+        assert {points[i].interpolation for i in (0, n // 2, n - 1)} == {'LINEAR'}
+        assert len(set(ipo.tolist())) == 1
+        # linear between frames
+        a, b = fc.evaluate(10.0), fc.evaluate(11.0)
+        assert abs(fc.evaluate(10.25) - (0.75 * a + 0.25 * b)) < 1e-5
+    fc = varying[0]
+    key = fc.keyframe_points[9]  # frame 10
+    before = key.co.y
+    key.co.y += 0.5
+    fc.update()
+    assert abs(key.co.y - before - 0.5) < 1e-6
+    assert abs(fc.evaluate(10.0) - key.co.y) < 1e-6
+    assert abs(fc.evaluate(11.0) - fc.keyframe_points[10].co.y) < 1e-6
