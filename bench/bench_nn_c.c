@@ -98,6 +98,7 @@ static double bench_vae(int b, int style, int n, int epochs)
     tc.learning_rate = 1e-4f;
     tc.threads = threads();
     if (getenv("CLIP")) tc.grad_clip = 1e30f; /* stored-gradient path, for comparison */
+    if (getenv("PRECISION")) tc.precision = atoi(getenv("PRECISION")); /* 0 auto, 1 fp32, 2 bf16 */
     tc.epochs = 1; /* warm-up */
     die(ls_vae_train(m, x, b * 2, style ? &st : NULL, &tc, NULL, NULL, NULL, &err), &err);
     tc.epochs = epochs;

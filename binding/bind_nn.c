@@ -352,16 +352,16 @@ static PyObject *h_convae_train(PyObject *self, PyObject *args)
 }
 
 /* vae_train(x, n, gram or None, time, channels, alpha, prior_samples,
- *           epochs, batch, lr, beta1, beta2, eps, clip, seed, threads, progress, history) */
+ *           epochs, batch, lr, beta1, beta2, eps, clip, seed, threads, precision, progress, history) */
 static PyObject *h_vae_train(PyObject *self, PyObject *args)
 {
     nn_handle *h = (nn_handle *)self;
     PyObject *xo, *go, *prog, *histo;
-    int n, time, channels, prior, epochs, batch, threads;
+    int n, time, channels, prior, epochs, batch, threads, precision;
     double alpha, lr, b1, b2, eps, clip;
     unsigned long long seed;
-    if (!PyArg_ParseTuple(args, "OiOiidiiidddddKiOO", &xo, &n, &go, &time, &channels, &alpha, &prior, &epochs,
-                          &batch, &lr, &b1, &b2, &eps, &clip, &seed, &threads, &prog, &histo))
+    if (!PyArg_ParseTuple(args, "OiOiidiiidddddKiiOO", &xo, &n, &go, &time, &channels, &alpha, &prior, &epochs,
+                          &batch, &lr, &b1, &b2, &eps, &clip, &seed, &threads, &precision, &prog, &histo))
         return NULL;
     if (want_kind(h, KIND_VAE) < 0) return NULL;
     const ls_vae_config *c = ls_vae_get_config((ls_vae *)h->model);
@@ -393,6 +393,7 @@ static PyObject *h_vae_train(PyObject *self, PyObject *args)
     }
     ls_train_config tc;
     fill_train_config(&tc, epochs, batch, lr, b1, b2, eps, 0.0, clip, seed, threads);
+    tc.precision = precision;
     progress_ctx ctx = {prog == Py_None ? NULL : prog, NULL, NULL, NULL};
     ls_error err;
     ls_error_clear(&err);
@@ -703,7 +704,17 @@ static PyObject *py_decode_motion(PyObject *module, PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* bf16_available() -> bool: the CPU runs the VAE's bf16 training products */
+static PyObject *py_bf16_available(PyObject *module, PyObject *unused)
+{
+    (void)module;
+    (void)unused;
+    return PyBool_FromLong(ls_vae_bf16_available());
+}
+
 static PyMethodDef nn_methods[] = {
+    {"bf16_available", py_bf16_available, METH_NOARGS,
+     "bf16_available() -> bool: whether precision='bf16' (and 'auto' -> bf16) can run here."},
     {"convae_new", py_convae_new, METH_VARARGS,
      "convae_new(channels, filters, kernel, window, dropout, seed) -> NNModel"},
     {"vae_new", py_vae_new, METH_VARARGS, "vae_new(input_dim, hidden, latent, seed) -> NNModel"},

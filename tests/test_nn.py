@@ -313,3 +313,29 @@ def test_sample_and_decode_motion_match_the_two_step_path():
                                rtol=1e-4, atol=1e-5)
     with pytest.raises(ValueError, match="input_dim"):
         nn.sample_motion(nn.VAE(input_dim=15, hidden=(8,), latent=2), ae, 2)
+
+
+def test_vae_precision_modes_train_alike():
+    """precision='fp32' and 'bf16' (where the CPU has it) train a VAE with wide
+    layers (2048 x 512) to nearly the same losses; 'auto' equals 'bf16' there
+    and 'fp32' elsewhere; a wrong name is refused with the accepted ones."""
+    rng = np.random.default_rng(5)
+    basis = rng.standard_normal((4, 2048)).astype(np.float32)
+    x = (rng.standard_normal((96, 4)).astype(np.float32) @ basis) * 0.1
+    hist = {}
+    for precision in (["fp32", "auto", "bf16"] if nn.bf16_available() else ["fp32", "auto"]):
+        v = nn.VAE(2048, (512, 64), 8, seed=1)
+        hist[precision] = v.train(x, epochs=6, batch_size=32, learning_rate=1e-3, seed=2, precision=precision)
+    first, last = hist["fp32"][0, 1], hist["fp32"][-1, 1]
+    assert last < 0.5 * first  # it learns
+    if nn.bf16_available():
+        np.testing.assert_array_equal(hist["auto"], hist["bf16"])
+        assert not np.array_equal(hist["bf16"], hist["fp32"])  # a different arithmetic really ran
+        assert abs(hist["bf16"][-1, 1] - last) <= 0.05 * last
+    else:
+        np.testing.assert_array_equal(hist["auto"], hist["fp32"])
+    with pytest.raises(ValueError, match="precision must be one of auto, fp32, bf16"):
+        nn.VAE(12, (4,), 2).train(np.zeros((4, 12), np.float32), epochs=1, precision="half")
+    if not nn.bf16_available():
+        with pytest.raises(ValueError, match="AVX512-BF16"):
+            nn.VAE(2048, (512,), 2).train(x, epochs=1, precision="bf16")

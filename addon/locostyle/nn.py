@@ -277,11 +277,18 @@ class VAE:
               threads: int = 1, progress: Optional[ProgressFn] = None,
               style: Union[None, StyleTarget, dict, np.ndarray] = None, style_alpha: Optional[float] = None,
               prior_samples: Optional[int] = None, grad_clip: float = 0.0, beta1: float = 0.9,
-              beta2: float = 0.999, eps: float = 1e-8) -> np.ndarray:
+              beta2: float = 0.999, eps: float = 1e-8, precision: str = "auto") -> np.ndarray:
         """Train on ``data (n, input_dim)`` (feature maps ``(n, time, channels)``
         are flattened).  ``style`` (a :class:`StyleTarget`, a dict of its fields
         or a Gram matrix) turns it into the CVAE.  Returns the per-epoch means of
-        the losses, shape ``(epochs, 4)``: total, reconstruction, KL, style."""
+        the losses, shape ``(epochs, 4)``: total, reconstruction, KL, style.
+
+        ``precision``: ``"fp32"``; ``"bf16"``, where the layers with at least
+        1 M weights (the two 7680 x 512 layers) multiply bfloat16-rounded
+        operands with float32 sums while weights, gradients and Adam state stay
+        float32 (needs a CPU with AVX512-BF16 and ``threads=1``, see
+        :func:`bf16_available`); ``"auto"`` (default): bf16 where it can run,
+        else fp32."""
         d = self.input_dim
         arr = np.asarray(data)
         if arr.ndim == 3 and arr.shape[1] * arr.shape[2] == d:
@@ -295,8 +302,11 @@ class VAE:
         _check_progress(progress)
         g, t, ch, alpha, prior = self._style_args(style, style_alpha, prior_samples)
         history = np.zeros((epochs, 4), dtype=np.float32)
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
         args = (x, x.shape[0], g, t, ch, alpha, prior, epochs, batch_size, float(learning_rate), float(beta1),
-                float(beta2), float(eps), float(grad_clip), int(seed) & (2**64 - 1), threads)
+                float(beta2), float(eps), float(grad_clip), int(seed) & (2**64 - 1), threads,
+                PRECISIONS[precision])
         return _train_call(self._h.vae_train, history, args, progress)
 
     def encode(self, x, out: Optional[Tuple[np.ndarray, np.ndarray]] = None,
@@ -333,6 +343,16 @@ class VAE:
         """decode(mu(x)): the deterministic reconstruction."""
         mu, _ = self.encode(x, threads=threads)
         return self.decode(mu, out=out, threads=threads)
+
+
+#: ``VAE.train(precision=...)`` names and their codes in the native core.
+PRECISIONS = {"auto": 0, "fp32": 1, "bf16": 2}
+
+
+def bf16_available() -> bool:
+    """Whether this CPU runs ``VAE.train(precision="bf16")`` (AVX512-BF16); with
+    ``"auto"`` training uses bf16 exactly when this is true and ``threads == 1``."""
+    return bool(_native.bf16_available())
 
 
 def gram_mean(y) -> np.ndarray:

@@ -42,7 +42,23 @@ typedef struct ls_train_config {
     float grad_clip;     /* clip the global gradient norm to this (0 disables) */
     uint64_t seed;       /* shuffling, dropout, reparameterisation noise */
     int threads;         /* OpenBLAS threads for this call (default 1) */
+    int precision;       /* VAE / CVAE products: LS_PRECISION_* (default AUTO) */
 } ls_train_config;
+
+/* Arithmetic of the (C)VAE's training products (ConvAE: always float32).
+ * Weights, gradients, Adam state and all sums stay float32 in every mode. */
+enum {
+    /* BF16 where it is available (AVX512-BF16, threads == 1), else FP32 */
+    LS_PRECISION_AUTO = 0,
+    LS_PRECISION_FP32 = 1,
+    /* the layers with >= 1 M weights (the two 7680 x 512 layers) multiply
+     * bfloat16-rounded operands with float32 sums; an error where the CPU
+     * lacks AVX512-BF16 or threads > 1 */
+    LS_PRECISION_BF16 = 2
+};
+
+/* 1 when LS_PRECISION_BF16 (and AUTO -> bf16) can run on this CPU. */
+int ls_vae_bf16_available(void);
 
 /* Fill with defaults: epochs 10, batch 32, lr 1e-3, Adam (0.9, 0.999, 1e-8),
  * no L1, no clipping, seed 0, 1 thread. */

@@ -1,6 +1,7 @@
 /* nn_layers.c - layers, losses, Adam and the random generator of the neural
  * core (see nn_layers.h for the conventions). */
 #include "nn_layers.h"
+#include "nn_gemm.h"
 
 #include <cblas.h>
 #include <math.h>
@@ -316,8 +317,11 @@ double ls_gram_loss(float *dy, const float *y, const float *target, float alpha,
     float *yt = ws;                             /* [N*time, ch] = y T */
     float *kk = ws + (size_t)N * time * ch;     /* [time, time] = y_i y_i^T (upper) */
     size_t map = (size_t)time * ch;
-    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, N * time, ch, ch, 1.0f, y, ch, target,
-                ch, 0.0f, yt, ch);
+    if (ls_gemm_available()) /* 2x OpenBLAS's pinned Haswell kernels here (nn_gemm.h) */
+        ls_gemm(N * time, ch, ch, y, (size_t)ch, target, (size_t)ch, yt, (size_t)ch, 0);
+    else
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, N * time, ch, ch, 1.0f, y, ch, target,
+                    ch, 0.0f, yt, ch);
     double tt = ls_sumsq(target, (size_t)ch * ch);
     double total = 0.0;
     float c = 4.0f * alpha / ((float)N * (float)time);

@@ -20,6 +20,7 @@ void ls_train_config_default(ls_train_config *tc)
     tc->grad_clip = 0.0f;
     tc->seed = 0;
     tc->threads = 1;
+    tc->precision = LS_PRECISION_AUTO;
 }
 
 int ls_train_config_check(const ls_train_config *tc, const char *who, ls_error *err)
@@ -48,6 +49,10 @@ int ls_train_config_check(const ls_train_config *tc, const char *who, ls_error *
     if (!(tc->grad_clip >= 0.0f) || !isfinite(tc->grad_clip))
         return ls_error_set(err, LS_ERR_VALUE, "%s: grad_clip must be >= 0, got %g", who,
                             (double)tc->grad_clip);
+    if (tc->precision < LS_PRECISION_AUTO || tc->precision > LS_PRECISION_BF16)
+        return ls_error_set(err, LS_ERR_VALUE,
+                            "%s: precision must be %d (auto), %d (fp32) or %d (bf16), got %d", who,
+                            LS_PRECISION_AUTO, LS_PRECISION_FP32, LS_PRECISION_BF16, tc->precision);
     if (tc->threads < 1 || tc->threads > 256)
         return ls_error_set(err, LS_ERR_VALUE, "%s: threads must be in 1..256, got %d", who,
                             tc->threads);

@@ -32,6 +32,7 @@
  * 8.2 M parameters read and written: ~200 MB, about 1/5 of the step). */
 #include "ls_nn.h"
 #include "nn_convae.h"
+#include "nn_bf16.h"
 #include "nn_gemm.h"
 #include "nn_layers.h"
 #include "nn_train.h"
@@ -199,11 +200,26 @@ static void tanh_inplace(float *x, size_t n)
     for (size_t i = 0; i < n; i++) x[i] = tanhf(x[i]);
 }
 
-/* Scratch of the training path's own matrix product (nn_gemm.h), or NULL
- * for OpenBLAS: two buffers of max(width) x rows floats. */
+/* Scratch of the training path's own matrix products, or NULL for OpenBLAS:
+ * two buffers of max(width) x rows floats for ls_gemm's transposes, and for
+ * mixed precision (nn_bf16.h) the bf16 copies of the wide layers' weights
+ * (NULL for the other layers, which stay float32) and the packed operands. */
 typedef struct fast_ws {
     float *ta, *tb;
+    uint16_t *wh[MAX_LAYERS]; /* bf16 W [out, in] (weights as the A operand) */
+    uint32_t *wp[MAX_LAYERS]; /* W in row pairs [out/2, in] (for dx = dy W) */
+    uint32_t *bx;             /* packed B operand: max(width) x (R + 2) words */
+    uint16_t *ah;             /* bf16 A operand: max(width) x (R + 2) values */
 } fast_ws;
+
+/* A layer trained with bf16 products: 1 M weights or more (the two 7680 x 512
+ * layers at the paper's sizes; small layers gain nothing), even sizes (pair
+ * layouts) and rows that fit the fused update's block. */
+static int layer_is_wide(int in, int out)
+{
+    return (size_t)in * (size_t)out >= ((size_t)1 << 20) && in % 2 == 0 && out % 2 == 0 &&
+           in <= BLOCK_FLOATS / 2;
+}
 
 /* y [rows, out] = x W^T + b.  Fast path: y^T = W x^T with ls_gemm (W's rows
  * are contiguous, x^T is small), then transposed back with the bias. */
@@ -216,8 +232,15 @@ static void layer_forward(const ls_vae *m, int li, float *y, const float *x, int
         ls_dense_forward(y, x, W, b, rows, l->in, l->out);
         return;
     }
-    ls_transpose(f->ta, (size_t)rows, x, rows, l->in, (size_t)l->in);
-    ls_gemm(l->out, rows, l->in, W, (size_t)l->in, f->ta, (size_t)rows, f->tb, (size_t)rows, 0);
+    if (f->wh[li]) {
+        /* bf16: y^T = W_bf16 x^T with x^T in pairs of its columns */
+        ls_bf16_pack_col_pairs(f->bx, (size_t)rows, x, rows, l->in, (size_t)l->in);
+        ls_gemm_bf16(l->out, rows, l->in / 2, f->wh[li], (size_t)l->in, f->bx, (size_t)rows, f->tb,
+                     (size_t)rows, 0);
+    } else {
+        ls_transpose(f->ta, (size_t)rows, x, rows, l->in, (size_t)l->in);
+        ls_gemm(l->out, rows, l->in, W, (size_t)l->in, f->ta, (size_t)rows, f->tb, (size_t)rows, 0);
+    }
     for (int r = 0; r < rows; r++) {
         float *yr = y + (size_t)r * l->out;
         for (int j = 0; j < l->out; j++) yr[j] = f->tb[(size_t)j * rows + r] + b[j];
@@ -362,6 +385,7 @@ struct vae_work {
     float *mem;
 };
 typedef struct vae_work vae_work;
+#define FWS(w) ((w)->fast ? &(w)->fws : NULL)
 
 static int work_alloc(vae_work *w, const ls_vae *m, int B, int P, size_t gws)
 {
@@ -439,18 +463,93 @@ typedef struct grad_sink {
     ls_adam_step step;    /* for fused */
 } grad_sink;
 
+/* The operands of a layer's weight-gradient product dW = dy^T x, prepared
+ * once per layer and step for the path in use. */
+typedef struct dw_ops {
+    int kind; /* 0 OpenBLAS, 1 ls_gemm (float32), 2 ls_gemm_bf16 */
+    const float *dy, *x, *dyt;
+    const uint16_t *ah; /* bf16 dy^T [out, rows rounded up to even] */
+    const uint32_t *bx; /* x in row pairs [rows / 2, in] */
+    int rows, out, in;
+} dw_ops;
+
+/* C [nr, nc] (row stride ldc) = rows r0.. and columns c0.. of dW. */
+static void dw_block(const dw_ops *o, int r0, int nr, int c0, int nc, float *C, size_t ldc)
+{
+    int rows = o->rows, r2 = (rows + 1) & ~1;
+    if (o->kind == 2)
+        ls_gemm_bf16(nr, nc, r2 / 2, o->ah + (size_t)r0 * r2, (size_t)r2, o->bx + c0, (size_t)o->in, C,
+                     ldc, 0);
+    else if (o->kind == 1)
+        ls_gemm(nr, nc, rows, o->dyt + (size_t)r0 * rows, (size_t)rows, o->x + c0, (size_t)o->in, C,
+                ldc, 0);
+    else
+        cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, nr, nc, rows, 1.0f, o->dy + r0, o->out,
+                    o->x + c0, o->in, 0.0f, C, (int)ldc);
+}
+
+/* After an update of W's rows r0.. (nr) and columns c0.. (nc): the bf16
+ * copies of that part (nr even, r0 even, for the pair layout). */
+static void refresh_half(const ls_vae *m, const fast_ws *f, int li, int r0, int nr, int c0, int nc)
+{
+    if (!f || !f->wh[li]) return;
+    const vae_layer *l = &m->layer[li];
+    const float *W = m->ps.params + l->w;
+    size_t in = (size_t)l->in;
+    for (int r = r0; r < r0 + nr; r++) ls_bf16_convert(f->wh[li] + r * in + c0, W + r * in + c0, (size_t)nc);
+    if (f->wp[li])
+        ls_bf16_pack_row_pairs(f->wp[li] + (size_t)(r0 / 2) * in + c0, in, W + r0 * in + c0, nr, nc, in);
+}
+
+/* Adam on the block of layer li's W at rows r0.. (nr), columns c0.. (nc),
+ * gradient g [nr, nc] (row stride ldg), with the bf16 copies of the block
+ * written row pair by row pair while the new weights are still in L1
+ * (converting afterwards read them back from memory: 8% of a step). */
+static void adam_block(ls_vae *m, const fast_ws *f, int li, int r0, int nr, int c0, int nc,
+                       const float *g, size_t ldg, const ls_adam_step *st)
+{
+    const vae_layer *l = &m->layer[li];
+    size_t in = (size_t)l->in, off = l->w + (size_t)r0 * in + c0;
+    float *p = m->ps.params + off, *am = m->ps.adam_m + off, *av = m->ps.adam_v + off;
+    if (!f || !f->wh[li]) {
+        ls_adam_update_2d(p, g, am, av, nr, nc, (int)in, (int)ldg, st);
+        return;
+    }
+    for (int r = 0; r < nr; r += 2) {
+        int k = nr - r < 2 ? nr - r : 2;
+        for (int q = 0; q < k; q++)
+            ls_adam_update(p + (r + q) * in, g + (r + q) * ldg, am + (r + q) * in, av + (r + q) * in,
+                           (size_t)nc, st);
+        for (int q = 0; q < k; q++)
+            ls_bf16_convert(f->wh[li] + (size_t)(r0 + r + q) * in + c0, p + (r + q) * in, (size_t)nc);
+        if (f->wp[li])
+            ls_bf16_pack_row_pairs(f->wp[li] + (size_t)((r0 + r) / 2) * in + c0, in, p + r * in, k,
+                                   nc, in);
+    }
+}
+
 /* Parameter gradients of dense layer li from dy [rows, out] (pre-activation
  * gradient) and its input x [rows, in], into the sink.  Fused: W is visited
  * one cache-sized block at a time (rows, or columns for a wide layer): the
  * block's gradient goes to the small workspace and its Adam update follows
- * at once, so the weight gradient never travels to memory. */
+ * at once, so the weight gradient never travels to memory.  f selects the
+ * products (NULL: OpenBLAS; its bf16 copies of this layer: mixed precision,
+ * refreshed here after each block's update). */
 static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x, int rows,
-                              float *block, const grad_sink *sink, float *dyt)
+                              float *block, const grad_sink *sink, const fast_ws *f, float *dyt)
 {
     const vae_layer *l = &m->layer[li];
     int in = l->in, out = l->out;
-    /* fast path (dyt given): dW = dy^T x through ls_gemm with dy^T [out, rows] */
-    if (dyt) ls_transpose(dyt, (size_t)rows, dy, rows, out, (size_t)out);
+    dw_ops o = {f ? (f->wh[li] ? 2 : 1) : 0, dy, x, dyt, NULL, NULL, rows, out, in};
+    if (o.kind == 2) {
+        int r2 = (rows + 1) & ~1;
+        ls_bf16_transpose(f->ah, (size_t)r2, dy, rows, out, (size_t)out, r2);
+        ls_bf16_pack_row_pairs(f->bx, (size_t)in, x, rows, in, (size_t)in);
+        o.ah = f->ah;
+        o.bx = f->bx;
+    } else if (o.kind == 1) {
+        ls_transpose(dyt, (size_t)rows, dy, rows, out, (size_t)out);
+    }
     float *gb = sink->fused ? block + BLOCK_FLOATS : m->ps.grads + l->b;
     memset(gb, 0, sizeof(float) * out);
     for (int r = 0; r < rows; r++) {
@@ -458,11 +557,7 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
         for (int j = 0; j < out; j++) gb[j] += d[j];
     }
     if (!sink->fused) {
-        if (dyt)
-            ls_gemm(out, in, rows, dyt, (size_t)rows, x, (size_t)in, m->ps.grads + l->w, (size_t)in, 0);
-        else
-            cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, out, in, rows, 1.0f, dy, out, x,
-                        in, 0.0f, m->ps.grads + l->w, in);
+        dw_block(&o, 0, out, 0, in, m->ps.grads + l->w, (size_t)in);
         return;
     }
     ls_adam_step bs = sink->step;
@@ -470,56 +565,51 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
     ls_adam_update(m->ps.params + l->b, gb, m->ps.adam_m + l->b, m->ps.adam_v + l->b, (size_t)out, &bs);
     if (in <= BLOCK_FLOATS && (out >= in || out * 8 > BLOCK_FLOATS)) {
         int rb = BLOCK_FLOATS / in;
+        if (rb > 1) rb &= ~1; /* even: whole row pairs for the bf16 pair layout */
         for (int r0 = 0; r0 < out; r0 += rb) {
             int nr = out - r0 < rb ? out - r0 : rb;
-            size_t o = l->w + (size_t)r0 * in;
-            if (dyt)
-                ls_gemm(nr, in, rows, dyt + (size_t)r0 * rows, (size_t)rows, x, (size_t)in, block,
-                        (size_t)in, 0);
+            size_t off = l->w + (size_t)r0 * in;
+            dw_block(&o, r0, nr, 0, in, block, (size_t)in);
+            if (f && f->wh[li])
+                adam_block(m, f, li, r0, nr, 0, in, block, (size_t)in, &sink->step);
             else
-                cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, nr, in, rows, 1.0f, dy + r0,
-                            out, x, in, 0.0f, block, in);
-            ls_adam_update(m->ps.params + o, block, m->ps.adam_m + o, m->ps.adam_v + o, (size_t)nr * in,
-                           &sink->step);
+                ls_adam_update(m->ps.params + off, block, m->ps.adam_m + off, m->ps.adam_v + off,
+                               (size_t)nr * in, &sink->step);
         }
     } else if (out * 8 <= BLOCK_FLOATS) {
         /* column blocks of a wide W (the first encoder layer) */
         int cb = BLOCK_FLOATS / out;
         for (int c0 = 0; c0 < in; c0 += cb) {
             int nc = in - c0 < cb ? in - c0 : cb;
-            if (dyt)
-                ls_gemm(out, nc, rows, dyt, (size_t)rows, x + c0, (size_t)in, block, (size_t)nc, 0);
-            else
-                cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, out, nc, rows, 1.0f, dy, out,
-                            x + c0, in, 0.0f, block, nc);
-            size_t o = l->w + c0;
-            ls_adam_update_2d(m->ps.params + o, block, m->ps.adam_m + o, m->ps.adam_v + o, out, nc, in, nc,
-                              &sink->step);
+            dw_block(&o, 0, out, c0, nc, block, (size_t)nc);
+            adam_block(m, f, li, 0, out, c0, nc, block, (size_t)nc, &sink->step);
         }
     } else {
-        /* rows longer than the workspace: one row, column chunks at a time */
+        /* rows longer than the workspace: one row, column chunks at a time
+         * (never a bf16 layer: layer_is_wide) */
         for (int r0 = 0; r0 < out; r0++)
             for (int c0 = 0; c0 < in; c0 += BLOCK_FLOATS) {
                 int nc = in - c0 < BLOCK_FLOATS ? in - c0 : BLOCK_FLOATS;
-                if (dyt)
-                    ls_gemm(1, nc, rows, dyt + (size_t)r0 * rows, (size_t)rows, x + c0, (size_t)in,
-                            block, (size_t)nc, 0);
-                else
-                    cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, 1, nc, rows, 1.0f,
-                                dy + r0, out, x + c0, in, 0.0f, block, nc);
-                size_t o = l->w + (size_t)r0 * in + c0;
-                ls_adam_update(m->ps.params + o, block, m->ps.adam_m + o, m->ps.adam_v + o, (size_t)nc,
-                               &sink->step);
+                dw_block(&o, r0, 1, c0, nc, block, (size_t)nc);
+                size_t off = l->w + (size_t)r0 * in + c0;
+                ls_adam_update(m->ps.params + off, block, m->ps.adam_m + off, m->ps.adam_v + off,
+                               (size_t)nc, &sink->step);
             }
     }
 }
 
 /* dx [rows, in] = (or += when acc) dy [rows, out] W of layer li. */
 static void layer_input_grad(const ls_vae *m, int li, const float *dy, int rows, float *dx,
-                             int acc, int fast)
+                             int acc, const fast_ws *f)
 {
     const vae_layer *l = &m->layer[li];
-    if (fast) {
+    if (f && f->wp[li]) {
+        ls_bf16_convert(f->ah, dy, (size_t)rows * l->out);
+        ls_gemm_bf16(rows, l->in, l->out / 2, f->ah, (size_t)l->out, f->wp[li], (size_t)l->in, dx,
+                     (size_t)l->in, acc);
+        return;
+    }
+    if (f) {
         ls_gemm(rows, l->in, l->out, dy, (size_t)l->out, m->ps.params + l->w, (size_t)l->in, dx,
                 (size_t)l->in, acc);
         return;
@@ -546,13 +636,13 @@ static step_losses batch_forward(ls_vae *m, vae_work *w, int B, int P,
     const ls_vae_config *c = &m->cfg;
     int L = c->latent, D = c->input_dim, R = B + P;
     step_losses s = {0, 0, 0, 0};
-    encoder_forward(m, w->xb, B, w->enc, w->mu, w->lv, w->fast ? &w->fws : NULL);
+    encoder_forward(m, w->xb, B, w->enc, w->mu, w->lv, FWS(w));
     if (eps) memcpy(w->eps, eps, sizeof(float) * (size_t)R * L);
     else ls_rng_normal_fill(r, w->eps, (size_t)R * L);
     for (size_t i = 0; i < (size_t)B * L; i++)
         w->z[i] = w->mu[i] + expf(0.5f * w->lv[i]) * w->eps[i];
     memcpy(w->z + (size_t)B * L, w->eps + (size_t)B * L, sizeof(float) * (size_t)P * L);
-    decoder_forward(m, w->z, R, w->dec, w->out, w->fast ? &w->fws : NULL);
+    decoder_forward(m, w->z, R, w->dec, w->out, FWS(w));
     memset(w->g_out, 0, sizeof(float) * (size_t)R * D);
     s.rec = ls_mse_loss(w->g_out, w->out, w->xb, B, (size_t)D, 1.0f);
     memset(w->g_mu, 0, sizeof(float) * (size_t)B * L);
@@ -598,7 +688,7 @@ static void backward_activations(ls_vae *m, vae_work *w, int B)
     for (int j = n; j >= 0; j--) {
         int li = n + 2 + j;
         float *dx = j == 0 ? w->g_z : w->g_dec[j - 1];
-        layer_input_grad(m, li, dy, j == 0 ? B : R, dx, 0, w->fast);
+        layer_input_grad(m, li, dy, j == 0 ? B : R, dx, 0, FWS(w));
         if (j > 0) tanh_grad_inplace(dx, w->dec[j - 1], (size_t)R * m->layer[li].in);
         dy = dx;
     }
@@ -609,11 +699,11 @@ static void backward_activations(ls_vae *m, vae_work *w, int B)
         w->g_lv[i] += gz * w->eps[i] * 0.5f * expf(0.5f * w->lv[i]);
     }
     float *gh = w->g_enc[n - 1];
-    layer_input_grad(m, n, w->g_mu, B, gh, 0, w->fast);
-    layer_input_grad(m, n + 1, w->g_lv, B, gh, 1, w->fast);
+    layer_input_grad(m, n, w->g_mu, B, gh, 0, FWS(w));
+    layer_input_grad(m, n + 1, w->g_lv, B, gh, 1, FWS(w));
     tanh_grad_inplace(gh, w->enc[n - 1], (size_t)B * c->hidden[n - 1]);
     for (int i = n - 1; i >= 1; i--) {
-        layer_input_grad(m, i, w->g_enc[i], B, w->g_enc[i - 1], 0, w->fast);
+        layer_input_grad(m, i, w->g_enc[i], B, w->g_enc[i - 1], 0, FWS(w));
         tanh_grad_inplace(w->g_enc[i - 1], w->enc[i - 1], (size_t)B * c->hidden[i - 1]);
     }
 }
@@ -680,14 +770,62 @@ static int batch_backward_update(ls_vae *m, vae_work *w, int B, const ls_adam *o
         const float *dy, *x;
         int rows;
         layer_io(m, w, li, &dy, &x, &rows);
-        layer_param_grads(m, li, dy, x, rows, w->block, &sink, w->fast ? w->dyt : NULL);
+        layer_param_grads(m, li, dy, x, rows, w->block, &sink, FWS(w), w->dyt);
     }
     if (sink.fused) return LS_OK;
     double ss = ls_sumsq(m->ps.grads, m->n_params);
     if (!isfinite(ss) || (!(clip > 0.0f) && ss > 1e36)) return LS_ERR_NUMERIC;
     ls_adam_step st = ls_adam_coeffs(opt, t, ls_clip_scale(ss, clip), 0.0f);
     ls_adam_update(m->ps.params, m->ps.grads, m->ps.adam_m, m->ps.adam_v, m->n_params, &st);
+    for (int li = 0; li < m->n_layers; li++)
+        refresh_half(m, FWS(w), li, 0, m->layer[li].out, 0, m->layer[li].in);
     return LS_OK;
+}
+
+/* Mixed precision for this training call: the bf16 weight copies of the
+ * wide layers (made from the current weights) and the packed operands, in
+ * one allocation *mem (freed by the caller).  LS_ERR_NOMEM on failure. */
+static int half_alloc(const ls_vae *m, vae_work *w, void **mem)
+{
+    size_t maxw = (size_t)(m->cfg.input_dim > max_width(m) ? m->cfg.input_dim : max_width(m));
+    size_t r2 = (size_t)w->R + 2, words = maxw * r2, halves = maxw * r2;
+    for (int li = 0; li < m->n_layers; li++) {
+        const vae_layer *l = &m->layer[li];
+        if (!layer_is_wide(l->in, l->out)) continue;
+        halves += (size_t)l->in * l->out;
+        if (li > 0) words += (size_t)l->in * l->out / 2;
+    }
+    uint32_t *p = malloc(sizeof(uint32_t) * words + sizeof(uint16_t) * halves);
+    if (!p) return LS_ERR_NOMEM;
+    *mem = p;
+    w->fws.bx = p;
+    p += maxw * r2;
+    for (int li = 0; li < m->n_layers; li++) {
+        const vae_layer *l = &m->layer[li];
+        if (!layer_is_wide(l->in, l->out) || li == 0) continue;
+        w->fws.wp[li] = p;
+        p += (size_t)l->in * l->out / 2;
+    }
+    uint16_t *h = (uint16_t *)(void *)p;
+    w->fws.ah = h;
+    h += maxw * r2;
+    for (int li = 0; li < m->n_layers; li++) {
+        const vae_layer *l = &m->layer[li];
+        if (!layer_is_wide(l->in, l->out)) continue;
+        w->fws.wh[li] = h;
+        h += (size_t)l->in * l->out;
+        refresh_half(m, &w->fws, li, 0, l->out, 0, l->in);
+    }
+    return LS_OK;
+}
+
+int ls_vae_bf16_available(void) { return ls_gemm_available() && ls_bf16_available(); }
+
+/* Whether this call trains the wide layers with bf16 products. */
+static int use_half(const ls_train_config *tc)
+{
+    if (tc->precision == LS_PRECISION_FP32 || tc->threads != 1 || !ls_gemm_available()) return 0;
+    return ls_bf16_available();
 }
 
 static int check_style(const ls_vae *m, const ls_style_target *s, ls_error *err)
@@ -744,6 +882,21 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
     /* our own product for one thread on AVX-512 CPUs (2x OpenBLAS's pinned
      * Haswell kernels on these thin shapes); OpenBLAS's threads otherwise */
     w.fast = tc->threads == 1 && ls_gemm_available();
+    for (int li = 0; li < MAX_LAYERS; li++) w.fws.wh[li] = NULL, w.fws.wp[li] = NULL;
+    void *half_mem = NULL;
+    if (tc->precision == LS_PRECISION_BF16 && !use_half(tc)) {
+        free(order);
+        return ls_error_set(err, LS_ERR_VALUE,
+                            "ls_vae_train: precision bf16 needs a CPU with AVX512-BF16 and "
+                            "threads = 1 (this call: %s, threads %d); use fp32 or auto",
+                            ls_bf16_available() ? "AVX512-BF16 present" : "no AVX512-BF16",
+                            tc->threads);
+    }
+    if (use_half(tc) && half_alloc(m, &w, &half_mem)) {
+        free(order);
+        return ls_error_set(err, LS_ERR_NOMEM,
+                            "ls_vae_train: cannot allocate the bf16 weight copies");
+    }
     /* a fresh optimiser per call */
     ls_param_state_reset_adam(&m->ps, m->n_params);
     ls_adam opt = {tc->learning_rate, tc->beta1, tc->beta2, tc->eps, 0};
@@ -797,6 +950,7 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
             rc = ls_error_set(err, LS_ERR_CANCELLED, "ls_vae_train: cancelled after epoch %d", e);
     }
     free(order);
+    free(half_mem);
     return rc;
 }
 
@@ -808,6 +962,15 @@ double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
     return ls_vae_loss_grad_path(m, x, B, eps, style, grads, ls_gemm_available());
 }
 
+/* Release a test call's bf16 state (see ls_vae_loss_grad_path). */
+static void *test_half_mem(ls_vae *m, vae_work *w, int fast)
+{
+    void *mem = NULL;
+    for (int li = 0; li < MAX_LAYERS; li++) w->fws.wh[li] = NULL, w->fws.wp[li] = NULL;
+    if (fast == 2 && w->fast && ls_bf16_available() && half_alloc(m, w, &mem)) return NULL;
+    return mem;
+}
+
 double ls_vae_loss_grad_path(ls_vae *m, const float *x, int B, const float *eps,
                              const ls_style_target *style, float *grads, int fast)
 {
@@ -817,6 +980,7 @@ double ls_vae_loss_grad_path(ls_vae *m, const float *x, int B, const float *eps,
     if (!wp) return NAN;
     vae_work w = *wp;
     w.fast = fast && ls_gemm_available();
+    void *half_mem = test_half_mem(m, &w, fast);
     memcpy(w.xb, x, sizeof(float) * (size_t)B * D);
     step_losses sl = batch_forward(m, &w, B, P, style, NULL, eps);
     double loss = sl.total;
@@ -828,10 +992,11 @@ double ls_vae_loss_grad_path(ls_vae *m, const float *x, int B, const float *eps,
             const float *dy, *xi;
             int rows;
             layer_io(m, &w, li, &dy, &xi, &rows);
-            layer_param_grads(m, li, dy, xi, rows, w.block, &sink, w.fast ? w.dyt : NULL);
+            layer_param_grads(m, li, dy, xi, rows, w.block, &sink, FWS(&w), w.dyt);
         }
         memcpy(grads, m->ps.grads, sizeof(float) * m->n_params);
     }
+    free(half_mem);
     return loss;
 }
 

@@ -8,8 +8,9 @@
  * its gradient w.r.t. all parameters into grads (may be NULL). */
 double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
                         const ls_style_target *style, float *grads);
-/* The same with the matrix products forced: fast = 1 uses ls_gemm (when the
- * CPU has AVX-512; ls_vae_loss_grad does whenever it can), 0 OpenBLAS. */
+/* The same with the matrix products forced: fast = 0 OpenBLAS, 1 ls_gemm
+ * (when the CPU has AVX-512; ls_vae_loss_grad does whenever it can), 2 as 1
+ * with bf16 products for the wide layers (when the CPU has AVX512-BF16). */
 double ls_vae_loss_grad_path(ls_vae *m, const float *x, int B, const float *eps,
                              const ls_style_target *style, float *grads, int fast);
 
