@@ -81,16 +81,16 @@ class Clock:
         return False
 
 
-def bench_cvae(batch: int, n: int, epochs: int, style: bool = True) -> tuple:
+def bench_cvae(batch: int, n: int, epochs: int, style: bool = True, precision: str = "auto") -> tuple:
     """(C)VAE training samples per second: (by wall time, by CPU time)."""
     rng = np.random.default_rng(0)
     x = (rng.standard_normal((n, INPUT_DIM), dtype=np.float32) * 0.5)
     v = nn.VAE(INPUT_DIM, HIDDEN, LATENT, seed=0)
     target = nn.gram_mean(rng.standard_normal((4, TIME, FILTERS), dtype=np.float32)) if style else None
     st = nn.StyleTarget(gram=target, alpha=200.0) if style else None
-    v.train(x[: batch * 2], epochs=1, batch_size=batch, learning_rate=1e-4, style=st)  # warm-up
+    v.train(x[: batch * 2], epochs=1, batch_size=batch, learning_rate=1e-4, style=st, precision=precision)  # warm-up
     with Clock() as c:
-        v.train(x, epochs=epochs, batch_size=batch, learning_rate=1e-4, style=st, threads=1)
+        v.train(x, epochs=epochs, batch_size=batch, learning_rate=1e-4, style=st, threads=1, precision=precision)
     return n * epochs / c.wall, n * epochs / c.cpu
 
 
@@ -136,40 +136,6 @@ def bench_sgemm(n: int = 1024, repeats: int = 5) -> tuple:
     return 2.0 * n ** 3 / best[0] / 1e9, 2.0 * n ** 3 / best[1] / 1e9
 
 
-def gemm_seconds(shapes, repeats: int = 3) -> float:
-    """Best-of time of numpy/OpenBLAS sgemms of these (m, k, n) shapes, counted with multiplicity."""
-    rng = np.random.default_rng(0)
-    total = 0.0
-    for (m, k, n), count in shapes:
-        a = rng.standard_normal((m, k), dtype=np.float32)
-        b = rng.standard_normal((k, n), dtype=np.float32)
-        a @ b
-        t = float("inf")
-        for _ in range(repeats):
-            with Clock() as c:
-                a @ b
-            t = min(t, c.cpu)
-        total += t * count
-    return total
-
-
-def cvae_gemm_shapes(batch: int):
-    """The GEMMs of one CVAE training step as we compute it: dense layers forward, weight
-    and input grads; the style loss as one batched y*T and per-sample 30 x 30 y*y^T."""
-    layers = list(zip([INPUT_DIM, *HIDDEN], [*HIDDEN, 2 * LATENT]))
-    layers += list(zip([LATENT, *HIDDEN[::-1]], [*HIDDEN[::-1], INPUT_DIM]))
-    shapes = []
-    for i, (fan_in, fan_out) in enumerate(layers):
-        shapes.append(((batch, fan_in, fan_out), 1))       # forward
-        shapes.append(((fan_out, batch, fan_in), 1))       # weight gradient
-        if i > 0:
-            shapes.append(((batch, fan_out, fan_in), 1))   # input gradient
-    shapes.append(((batch * TIME, FILTERS, FILTERS), 1))   # y * T, the whole batch
-    shapes.append(((TIME, FILTERS, TIME), batch))          # y y^T per sample
-    shapes.append(((TIME, TIME, FILTERS), batch))          # its backward, per sample
-    return shapes
-
-
 def guarded(name: str, fn, notes: list):
     try:
         return fn()
@@ -185,7 +151,9 @@ def derived(r: dict) -> dict:
             "convae_gflops": a * OUR_CONVAE_FLOP_PER_CLIP / 1e9 if a else None,
             "cvae_nominal_gflops": c * vae_flop_per_sample(True) / 1e9 if c else None,
             "convae_nominal_gflops": a * convae_flop_per_clip() / 1e9 if a else None,
-            "paper_workload_s": PAPER_CLIPS * PAPER_EPOCHS / c if c else None}
+            "paper_workload_s": PAPER_CLIPS * PAPER_EPOCHS / c if c else None,
+            "paper_workload_fp32_s": (PAPER_CLIPS * PAPER_EPOCHS / r["cvae_train_b32_fp32_samples_per_s"]
+                                      if r.get("cvae_train_b32_fp32_samples_per_s") else None)}
 
 
 def run_ours(quick: bool) -> tuple:
@@ -194,15 +162,17 @@ def run_ours(quick: bool) -> tuple:
     k = 1 if quick else 3
     pairs = {
         "cvae_train_b32_samples_per_s": guarded("cvae b32", lambda: bench_cvae(32, 256 if quick else 749, k), notes),
+        # the same with precision="fp32" (what the default is on CPUs without AVX512-BF16)
+        "cvae_train_b32_fp32_samples_per_s": guarded(
+            "cvae b32 fp32", lambda: bench_cvae(32, 256 if quick else 749, k, precision="fp32"), notes),
         "cvae_train_b128_samples_per_s": guarded("cvae b128", lambda: bench_cvae(128, 512 if quick else 1024, k), notes),
         "vae_train_b32_samples_per_s": guarded("vae b32", lambda: bench_cvae(32, 256 if quick else 749, k, False), notes),
         "convae_train_b64_clips_per_s": guarded("convae b64", lambda: bench_convae(64, 128 if quick else 512, k), notes),
         "sample_1000_s": guarded("sample", lambda: bench_sample(1000, 1 if quick else 3), notes),
         "sgemm_gflops": bench_sgemm(),
     }
-    # what the same GEMMs cost alone (numpy on the same OpenBLAS): the ceiling of a step
-    gem = {"cvae_b32_gemm_only_samples_per_s": 32 / gemm_seconds(cvae_gemm_shapes(32))}
-    pairs.update({k: (v, v) for k, v in gem.items()})
+    bf16 = 1.0 if nn.bf16_available() else 0.0
+    pairs["bf16_available"] = (bf16, bf16)  # 1: the default (auto) trained the VAE with bf16 products
     wall = {key: (v[0] if v else None) for key, v in pairs.items()}
     cpu = {key: (v[1] if v else None) for key, v in pairs.items()}
     wall.update(derived(wall))
@@ -244,13 +214,14 @@ def fmt(v, unit=""):
 def table(r: dict) -> str:
     rows = [
         ("CVAE train b32 (samples/s)", "cvae_train_b32_samples_per_s", True, ">= 2.5x"),
+        ("CVAE train b32, precision fp32", "cvae_train_b32_fp32_samples_per_s", True, ""),
         ("CVAE train b128 (samples/s)", "cvae_train_b128_samples_per_s", True, ""),
         ("VAE train b32 (samples/s)", "vae_train_b32_samples_per_s", True, ""),
         ("ConvAE train b64 (clips/s)", "convae_train_b64_clips_per_s", True, ">= 1.0x"),
         ("sample 1000 clips (s)", "sample_1000_s", False, ">= 1.3x"),
         ("paper workload 749x300 b32 (s)", "paper_workload_s", False, "< 120 s"),
+        ("paper workload, precision fp32 (s)", "paper_workload_fp32_s", False, ""),
         ("sgemm 1024^3 (GFLOP/s)", "sgemm_gflops", True, ""),
-        ("CVAE b32, its GEMMs alone (samples/s)", "cvae_b32_gemm_only_samples_per_s", True, "ceiling"),
     ]
     lines = [f"{'work':40s} {'ours':>10s} {'peer':>10s} {'ratio':>7s}  goal", "-" * 78]
     for label, key, higher, goal in rows:
@@ -270,11 +241,13 @@ def markdown(r: dict) -> str:
     """The comparison as a markdown table (wall clock and CPU time), for bench/RESULTS.md."""
     rows = [
         ("CVAE training, batch 32 (samples/s)", "cvae_train_b32_samples_per_s", True, ">= 2.5x"),
+        ("CVAE training, batch 32, precision fp32 (samples/s)", "cvae_train_b32_fp32_samples_per_s", True, ""),
         ("CVAE training, batch 128 (samples/s)", "cvae_train_b128_samples_per_s", True, ""),
         ("VAE training, batch 32 (samples/s)", "vae_train_b32_samples_per_s", True, ""),
         ("ConvAE training, batch 64 (clips/s)", "convae_train_b64_clips_per_s", True, ">= 1x"),
         ("sampling 1,000 clips (s)", "sample_1000_s", False, ">= 1.3x"),
         ("paper workload, 749 clips x 300 epochs, b32 (s)", "paper_workload_s", False, "< 120 s"),
+        ("paper workload, precision fp32 (s)", "paper_workload_fp32_s", False, ""),
         ("sgemm 1024^3 (GFLOP/s)", "sgemm_gflops", True, ""),
     ]
     cpu = r.get("cpu_time", {})
@@ -290,8 +263,7 @@ def markdown(r: dict) -> str:
     extra = [("CVAE GFLOP/s (our 46.0 MFLOP per sample)", "cvae_gflops"),
              ("CVAE GFLOP/s (nominal 53.2 MFLOP, the peer's count)", "cvae_nominal_gflops"),
              ("ConvAE GFLOP/s (our 180.5 MFLOP per clip)", "convae_gflops"),
-             ("ConvAE GFLOP/s (nominal 253 MFLOP, the peer's count)", "convae_nominal_gflops"),
-             ("CVAE b32 step, its GEMMs alone (samples/s)", "cvae_b32_gemm_only_samples_per_s")]
+             ("ConvAE GFLOP/s (nominal 253 MFLOP, the peer's count)", "convae_nominal_gflops")]
     for label, key in extra:
         out.append(f"| {label} | {fmt(r.get(key))} | | | {fmt(cpu.get(key))} | | | |")
     return "\n".join(out)
@@ -326,6 +298,9 @@ def main() -> None:
         peer_b32 = src.get("peer_cvae_train_b32_samples_per_s")
         if peer_b32:
             src["peer_paper_workload_s"] = PAPER_CLIPS * PAPER_EPOCHS / peer_b32
+            # the peer runs float32 either way: its figures face our fp32 rows too
+            src["peer_cvae_train_b32_fp32_samples_per_s"] = peer_b32
+            src["peer_paper_workload_fp32_s"] = src["peer_paper_workload_s"]
     r["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}"
     r["quick"] = args.quick
     r["repeat"] = repeat

@@ -185,7 +185,7 @@ TGT static inline __attribute__((always_inline)) void tile(const int mr, const i
         else tile(n, 0, kp, A, ldaw, B, ldb, C, ldc, acc, m0, m1);                              \
         break;
 
-TGT static void tile_any(int mr, int two, int kp, const uint32_t *A, size_t ldaw,
+TGT static void bf16_tile_any(int mr, int two, int kp, const uint32_t *A, size_t ldaw,
                          const uint32_t *B, size_t ldb, float *C, size_t ldc, int acc,
                          __mmask16 m0, __mmask16 m1)
 {
@@ -198,7 +198,7 @@ TGT static void tile_any(int mr, int two, int kp, const uint32_t *A, size_t ldaw
     }
 }
 
-TGT static void gemm_avx512(int M, int N, int Kp, const uint16_t *A, size_t lda,
+TGT static void bf16_gemm_avx512(int M, int N, int Kp, const uint16_t *A, size_t lda,
                             const uint32_t *B, size_t ldb, float *C, size_t ldc, int accumulate)
 {
     const uint32_t *Aw = (const uint32_t *)(const void *)A;
@@ -215,7 +215,7 @@ TGT static void gemm_avx512(int M, int N, int Kp, const uint16_t *A, size_t lda,
                                     : (__mmask16)0;
             for (int mi = 0; mi < M; mi += MR) {
                 int mr = M - mi < MR ? M - mi : MR;
-                tile_any(mr, two, kc, Aw + (size_t)mi * ldaw + k0, ldaw, B + (size_t)k0 * ldb + n0,
+                bf16_tile_any(mr, two, kc, Aw + (size_t)mi * ldaw + k0, ldaw, B + (size_t)k0 * ldb + n0,
                          ldb, C + (size_t)mi * ldc + n0, ldc, acc, m0, m1);
             }
         }
@@ -229,7 +229,7 @@ void ls_gemm_bf16(int M, int N, int Kp, const uint16_t *A, size_t lda, const uin
     if (M <= 0 || N <= 0) return;
 #ifdef LS_BF16_X86
     if (Kp > 0 && ls_bf16_available()) {
-        gemm_avx512(M, N, Kp, A, lda, B, ldb, C, ldc, accumulate);
+        bf16_gemm_avx512(M, N, Kp, A, lda, B, ldb, C, ldc, accumulate);
         return;
     }
 #endif

@@ -68,7 +68,7 @@ TGT static inline __attribute__((always_inline)) void tile(const int mr, const i
         else tile(n, 0, kc, A, lda, B, ldb, C, ldc, acc, m0, m1);                               \
         break;
 
-TGT static void tile_any(int mr, int two, int kc, const float *A, size_t lda, const float *B,
+TGT static void f32_tile_any(int mr, int two, int kc, const float *A, size_t lda, const float *B,
                          size_t ldb, float *C, size_t ldc, int acc, __mmask16 m0, __mmask16 m1)
 {
     switch (mr) {
@@ -80,7 +80,7 @@ TGT static void tile_any(int mr, int two, int kc, const float *A, size_t lda, co
     }
 }
 
-TGT static void gemm_avx512(int M, int N, int K, const float *A, size_t lda, const float *B,
+TGT static void f32_gemm_avx512(int M, int N, int K, const float *A, size_t lda, const float *B,
                             size_t ldb, float *C, size_t ldc, int accumulate)
 {
     for (int k0 = 0; k0 < K; k0 += KC) {
@@ -95,7 +95,7 @@ TGT static void gemm_avx512(int M, int N, int K, const float *A, size_t lda, con
                                     : (__mmask16)0;
             for (int m0r = 0; m0r < M; m0r += MR) {
                 int mr = M - m0r < MR ? M - m0r : MR;
-                tile_any(mr, two, kc, A + (size_t)m0r * lda + k0, lda, B + (size_t)k0 * ldb + n0,
+                f32_tile_any(mr, two, kc, A + (size_t)m0r * lda + k0, lda, B + (size_t)k0 * ldb + n0,
                          ldb, C + (size_t)m0r * ldc + n0, ldc, acc, m0, m1);
             }
         }
@@ -109,7 +109,7 @@ void ls_gemm(int M, int N, int K, const float *A, size_t lda, const float *B, si
     if (M <= 0 || N <= 0) return;
 #ifdef LS_GEMM_X86
     if (K > 0 && ls_gemm_available()) {
-        gemm_avx512(M, N, K, A, lda, B, ldb, C, ldc, accumulate);
+        f32_gemm_avx512(M, N, K, A, lda, B, ldb, C, ldc, accumulate);
         return;
     }
 #endif

@@ -69,6 +69,11 @@ struct ls_vae {
     struct vae_work *work;
     int work_B, work_P;
     size_t work_gws;
+    /* mixed precision's bf16 copies and operands, kept between calls too
+     * (fresh memory costs ~14 us a page in faults on these VMs: 24 MB of it
+     * made a short training call slower than float32) */
+    void *half_mem;
+    size_t half_bytes;
 };
 
 /* ---- creation ------------------------------------------------------------ */
@@ -166,6 +171,7 @@ void ls_vae_free(ls_vae *m)
 {
     if (!m) return;
     work_free(m->work);
+    free(m->half_mem);
     ls_param_state_free(&m->ps);
     free(m);
 }
@@ -784,8 +790,8 @@ static int batch_backward_update(ls_vae *m, vae_work *w, int B, const ls_adam *o
 
 /* Mixed precision for this training call: the bf16 weight copies of the
  * wide layers (made from the current weights) and the packed operands, in
- * one allocation *mem (freed by the caller).  LS_ERR_NOMEM on failure. */
-static int half_alloc(const ls_vae *m, vae_work *w, void **mem)
+ * one allocation kept with the model (m->half_mem).  LS_ERR_NOMEM on failure. */
+static int half_alloc(ls_vae *m, vae_work *w)
 {
     size_t maxw = (size_t)(m->cfg.input_dim > max_width(m) ? m->cfg.input_dim : max_width(m));
     size_t r2 = (size_t)w->R + 2, words = maxw * r2, halves = maxw * r2;
@@ -795,9 +801,15 @@ static int half_alloc(const ls_vae *m, vae_work *w, void **mem)
         halves += (size_t)l->in * l->out;
         if (li > 0) words += (size_t)l->in * l->out / 2;
     }
-    uint32_t *p = malloc(sizeof(uint32_t) * words + sizeof(uint16_t) * halves);
-    if (!p) return LS_ERR_NOMEM;
-    *mem = p;
+    size_t bytes = sizeof(uint32_t) * words + sizeof(uint16_t) * halves;
+    if (m->half_bytes < bytes) {
+        free(m->half_mem);
+        m->half_bytes = 0;
+        m->half_mem = malloc(bytes);
+        if (!m->half_mem) return LS_ERR_NOMEM;
+        m->half_bytes = bytes;
+    }
+    uint32_t *p = m->half_mem;
     w->fws.bx = p;
     p += maxw * r2;
     for (int li = 0; li < m->n_layers; li++) {
@@ -883,7 +895,6 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
      * Haswell kernels on these thin shapes); OpenBLAS's threads otherwise */
     w.fast = tc->threads == 1 && ls_gemm_available();
     for (int li = 0; li < MAX_LAYERS; li++) w.fws.wh[li] = NULL, w.fws.wp[li] = NULL;
-    void *half_mem = NULL;
     if (tc->precision == LS_PRECISION_BF16 && !use_half(tc)) {
         free(order);
         return ls_error_set(err, LS_ERR_VALUE,
@@ -892,7 +903,7 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
                             ls_bf16_available() ? "AVX512-BF16 present" : "no AVX512-BF16",
                             tc->threads);
     }
-    if (use_half(tc) && half_alloc(m, &w, &half_mem)) {
+    if (use_half(tc) && half_alloc(m, &w)) {
         free(order);
         return ls_error_set(err, LS_ERR_NOMEM,
                             "ls_vae_train: cannot allocate the bf16 weight copies");
@@ -950,7 +961,6 @@ int ls_vae_train(ls_vae *m, const float *x, int n, const ls_style_target *style,
             rc = ls_error_set(err, LS_ERR_CANCELLED, "ls_vae_train: cancelled after epoch %d", e);
     }
     free(order);
-    free(half_mem);
     return rc;
 }
 
@@ -962,13 +972,12 @@ double ls_vae_loss_grad(ls_vae *m, const float *x, int B, const float *eps,
     return ls_vae_loss_grad_path(m, x, B, eps, style, grads, ls_gemm_available());
 }
 
-/* Release a test call's bf16 state (see ls_vae_loss_grad_path). */
-static void *test_half_mem(ls_vae *m, vae_work *w, int fast)
+/* The bf16 state of a test call (see ls_vae_loss_grad_path); 0 on failure. */
+static int test_half(ls_vae *m, vae_work *w, int fast)
 {
-    void *mem = NULL;
     for (int li = 0; li < MAX_LAYERS; li++) w->fws.wh[li] = NULL, w->fws.wp[li] = NULL;
-    if (fast == 2 && w->fast && ls_bf16_available() && half_alloc(m, w, &mem)) return NULL;
-    return mem;
+    if (fast == 2 && w->fast && ls_bf16_available()) return half_alloc(m, w) == LS_OK;
+    return 1;
 }
 
 double ls_vae_loss_grad_path(ls_vae *m, const float *x, int B, const float *eps,
@@ -980,7 +989,7 @@ double ls_vae_loss_grad_path(ls_vae *m, const float *x, int B, const float *eps,
     if (!wp) return NAN;
     vae_work w = *wp;
     w.fast = fast && ls_gemm_available();
-    void *half_mem = test_half_mem(m, &w, fast);
+    if (!test_half(m, &w, fast)) return NAN;
     memcpy(w.xb, x, sizeof(float) * (size_t)B * D);
     step_losses sl = batch_forward(m, &w, B, P, style, NULL, eps);
     double loss = sl.total;
@@ -996,7 +1005,6 @@ double ls_vae_loss_grad_path(ls_vae *m, const float *x, int B, const float *eps,
         }
         memcpy(grads, m->ps.grads, sizeof(float) * m->n_params);
     }
-    free(half_mem);
     return loss;
 }
 
