@@ -203,6 +203,13 @@ def _example_files(path: str) -> list[str]:
     return importer.bvh_files(path) if os.path.isdir(path) else [path]
 
 
+def _status(context, text) -> None:
+    """Show ``text`` in the status bar (None restores it), where a window shows one."""
+    workspace = getattr(context, "workspace", None)
+    if workspace is not None and getattr(context, "window", None) is not None:
+        workspace.status_text_set(text)
+
+
 class _JobOperator:
     """Shared machinery: run ``work(progress)`` synchronously (headless) or in a worker
     thread polled by a modal timer (UI), Esc cancels."""
@@ -227,7 +234,9 @@ class _JobOperator:
             return {'CANCELLED'}
         settings = _settings(context)
         job = jobs.Job(self.job_kind, work)
-        if bpy.app.background or context.window_manager.windows[:] == []:
+        # no window in the context (headless, or a script run from a handler): a modal
+        # handler cannot be added (Blender 3.4 crashes trying), so do the work inline
+        if bpy.app.background or context.window is None:
             job.run_sync()
             return self._complete(context, job)
         self._job = job
@@ -247,7 +256,11 @@ class _JobOperator:
         if event.type == 'TIMER':
             stage, fraction, message = job.snapshot()
             settings.job_progress = fraction
-            settings.job_message = f"{stage}: {message}" if message else stage
+            if not job.cancelled:
+                # the core's message starts with the stage; "stage x% detail | total y% ... ETA"
+                settings.job_message = " ".join((message or stage).split())
+                _status(context, f"LocoStyle {job.name}: {100 * fraction:.0f}%  "
+                                 f"{settings.job_message.split(' | ')[0]}  (Esc cancels)")
             for area in context.screen.areas if context.screen else []:
                 if area.type == 'VIEW_3D':
                     area.tag_redraw()
@@ -257,11 +270,21 @@ class _JobOperator:
                 return self._complete(context, job)
         return {'PASS_THROUGH'}
 
+    def cancel(self, context):
+        """Blender drops the modal handler (a file is opened, the window closes): stop the job."""
+        if self._job is not None:
+            self._job.cancel()
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            self._timer = None
+        _status(context, None)
+
     def _complete(self, context, job):
         from .. import Cancelled
 
         settings = _settings(context)
         settings.job_running = False
+        _status(context, None)
         if isinstance(job.error, Cancelled) or (job.error is None and job.cancelled and job.result is None):
             settings.job_message = "cancelled (the library on disk is unchanged)"
             self.report({'WARNING'}, settings.job_message)

@@ -82,7 +82,9 @@ class VIEW3D_PT_locostyle_train(_Panel, bpy.types.Panel):
         if s.job_running or jobs.active("train"):
             col.separator()
             col.prop(s, "job_progress", text="Training", slider=True)
-            col.label(text=s.job_message or "working... (Esc cancels)")
+            for line in (s.job_message or "working...").split(" | "):
+                col.label(text=line)
+            col.label(text="Esc cancels", icon='CANCEL')
         elif s.job_message:
             col.label(text=s.job_message)
 
