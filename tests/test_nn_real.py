@@ -158,3 +158,32 @@ def test_cvae_moves_sample_gram_toward_style_and_stays_near_content(real):
           f"plus the neutral VAE); from scratch: "
           f"{scratch_epochs if scratch_epochs else '> 200'} epochs ({t_scratch / 200:.3f} s per epoch)")
     assert scratch_epochs is None or scratch_epochs > warm_epochs
+
+
+@pytest.mark.skipif(not nn.bf16_available(), reason="this CPU has no AVX512-BF16: precision='bf16' cannot run")
+def test_bf16_precision_trains_real_vae_and_cvae_like_fp32(real):
+    """Mixed precision on real feature maps: a VAE whose first layer has 1,920 x 1,024 weights
+    (so it trains in bf16) and its warm-started CVAE reach the float32 run's losses and style.
+    Measured here (100 + 60 epochs): neutral loss 27.2 (bf16) vs 27.8 (fp32), CVAE total 86.5 vs
+    86.7, samples' Gram distance to the target 0.18 vs 0.22 of the neutral samples' (with 150 +
+    100 epochs: 25.5 vs 26.0, 81.5 vs 81.2, 0.15 vs 0.13)."""
+    norm, ae = real["norm"], real["ae"]
+    data = ae.encode(norm.normalize(real["x_train"])).reshape(-1, DIM)
+    target = nn.gram_mean(ae.encode(norm.normalize(real["x_style"])))
+    style = nn.StyleTarget(gram=target, alpha=0.5, prior_samples=16)
+    out = {}
+    for precision in ("fp32", "bf16"):
+        neutral = nn.VAE(DIM, (1024, 128), 16, seed=0)
+        h_n = neutral.train(data, epochs=100, batch_size=16, learning_rate=1e-3, seed=0, precision=precision)
+        cvae = nn.VAE(DIM, (1024, 128), 16, seed=0)
+        cvae.copy_params_from(neutral)
+        h_c = cvae.train(data, epochs=60, batch_size=16, learning_rate=1e-3, seed=1, style=style,
+                         precision=precision)
+        d = [float(np.linalg.norm(nn.gram_mean(m.sample(400, seed=7).reshape(400, TIME, FILTERS)) - target))
+             for m in (neutral, cvae)]
+        out[precision] = (float(h_n[-1, 0]), float(h_c[-1, 0]), d[1] / d[0])
+    print({k: tuple(round(v, 3) for v in vals) for k, vals in out.items()})
+    (n32, c32, r32), (n16, c16, r16) = out["fp32"], out["bf16"]
+    assert abs(n16 - n32) <= 0.05 * n32
+    assert abs(c16 - c32) <= 0.05 * c32
+    assert r16 <= 0.5 and abs(r16 - r32) <= 0.1

@@ -25,11 +25,17 @@
  *  - the style loss works from y T (one GEMM over the whole batch) and the
  *    small time x time matrices y y^T (ssyrk), see ls_gram_loss: 4.6 instead
  *    of 11.8 MFLOP per sample for the direct Gram and its gradient;
- *  - working buffers are kept with the model between calls.
- * Where the time goes (CVAE, batch 32, 1 thread): the five 7680 x 512 GEMMs
- * with 32 rows run at 65-80 GFLOP/s (OpenBLAS packs the whole weight matrix
- * for each; about 2/3 of the step) and Adam is memory-bound (p, m and v of
- * 8.2 M parameters read and written: ~200 MB, about 1/5 of the step). */
+ *  - working buffers are kept with the model between calls;
+ *  - with one thread on an AVX-512 CPU the products run through ls_gemm
+ *    (nn_gemm.h: 2x OpenBLAS's pinned Haswell kernels on these 32-row
+ *    shapes), and with precision AUTO/BF16 on an AVX512-BF16 CPU the two
+ *    7680 x 512 layers multiply bf16-rounded operands with float32 sums
+ *    (nn_bf16.h; weights, gradients and Adam state stay float32; the fused
+ *    Adam writes the bf16 weight copies while each block is in L1).
+ * Where the time goes (CVAE, batch 32, 1 thread, bf16, loaded machine):
+ * Adam about 35 % (p, m and v of 8.2 M parameters read and written, ~200 MB
+ * a step: memory-bound), the bf16 products about 30 %, float32 products
+ * (small layers, style loss) 8 %, bf16 copies 8 %, tanh 5 %. */
 #include "ls_nn.h"
 #include "nn_convae.h"
 #include "nn_bf16.h"
