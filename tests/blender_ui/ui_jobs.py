@@ -259,6 +259,30 @@ def _scenario():
     # a script calling the operator where the context has no window (Blender 3.4 crashes
     # when a modal handler is added there): the work runs inline instead (no other
     # Python thread runs now, so the override is safe)
+    # Generate (the core's synthesis, bpy.ops.object.mode_set, the bake) on the main thread
+    # while the worker trains: both run the C core at once
+    _log("generate while training")
+    s.epochs, s.count, s.steps, s.style = LONG_EPOCHS, 2, 4, "proud"
+    before = _digest(lib)
+    assert _press("train") == {'RUNNING_MODAL'}
+    yield from _wait(started, 30.0, "progress from the job")
+    generated = []
+    for _ in range(2):
+        t = time.perf_counter()
+        generated.append((sorted(bpy.ops.locostyle.generate()), round(time.perf_counter() - t, 3)))
+        yield from _sleep(0.2)
+    running = jobs.active("train") is not None
+    window.event_simulate('ESC', 'PRESS')
+    window.event_simulate('ESC', 'RELEASE')
+    yield from _wait(lambda: jobs.active("train") is None and not s.job_running, 15.0, "the job to stop")
+    RESULT["phases"]["generate_while_training"] = {
+        "generated": generated, "running_throughout": running, "final_message": s.job_message,
+        "armatures": len([o for o in bpy.data.objects if o.type == 'ARMATURE']),
+        "baked": len([o for o in bpy.data.objects if o.type == 'ARMATURE' and o.animation_data
+                      and o.animation_data.action]),
+        "library_unchanged": _digest(lib) == before, "folder": _listing(libdir)}
+    s.epochs = 0
+
     _log("add_style with no window in the context")
     t = time.perf_counter()
     s.new_style = "proud2"

@@ -9,6 +9,11 @@ never touches ``bpy`` (the core releases the GIL in C, so the UI keeps running).
 
 Headless Blender never fires timers, so there ``run_sync`` does the same work
 inline.
+
+Known Blender 3.4 limit (tests/blender_ui/ui_jobs.py found it): while any other Python
+thread runs, a script calling ``bpy.ops`` under ``context.temp_override(...)`` can crash
+Blender (the override is read with the GIL released).  Plain ``bpy.ops`` calls, the UI
+and the add-on's own operators are fine while a job runs.
 """
 from __future__ import annotations
 
