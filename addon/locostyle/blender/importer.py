@@ -161,7 +161,7 @@ def import_armature(motion, name: str | None = None, scale: float = 1.0, y_up: b
     the file's Y-up axes to Blender's Z up.  ``rotation_mode`` 'XYZ' keys Euler angles
     (three curves per bone, like Blender's own importer) or 'QUATERNION' (four).
     ``samples`` stores the varying curves as sampled points instead of keyframes (same
-    values and evaluation, six times less memory; see ``keys.KeyWriter``).
+    values and evaluation, 4.5 times less memory; see ``keys.KeyWriter``).
     Returns the armature object.
     """
     name = name or Path(getattr(motion, "path", "") or "bvh").stem or "bvh"

@@ -71,14 +71,18 @@ class KeyWriter:
 
     The (n, 2) key buffer and the interpolation buffer are allocated once and reused by
     every curve, so the per-curve work is one ``keyframe_points.add`` and four
-    ``foreach_set`` calls on memory that is already mapped.
+    ``foreach_set`` calls on memory that is already mapped.  What a keyframe import
+    costs is mostly Blender's: ``add`` allocates 72 bytes per key and the depsgraph
+    copies them again, and on a VM where a first-touch page fault is expensive those
+    faults dominate (bench/RESULTS.md, blender section).
 
     ``samples=True`` stores a varying curve as sampled points (``FCurve.sampled_points``,
     what Graph Editor > Key > Bake makes) instead of keyframes: one value per frame,
-    evaluated exactly like linear keys (linear between frames, constant outside), in 12
-    bytes per frame instead of 72, so about six times less memory to write and for the
-    depsgraph to copy.  They are not editable point by point until converted back to
-    keys (Graph Editor > Key > Un-Bake).  Constant curves keep their single keyframe.
+    evaluated exactly like linear keys (linear between frames, constant outside), in 16
+    bytes per frame (an ``FPoint``) instead of 72 (a ``BezTriple``), so 4.5 times less
+    memory to write and for the depsgraph to copy.  They are not editable point by
+    point until converted back to keys (Graph Editor > Key > Un-Bake).  Constant curves
+    keep their single keyframe.
     """
 
     def __init__(self, action: bpy.types.Action, n_frames: int, frame_start: int = 1, samples: bool = False):
