@@ -91,7 +91,7 @@ class LOCOSTYLE_OT_import_bvh(bpy.types.Operator, ImportHelper):
     # (not named "keys": that would hide bpy_struct.keys() on the operator)
     key_layout: EnumProperty(name="Keys",
                              items=[('KEYFRAMES', "Keyframes", "One linear keyframe per frame (editable)"),
-                                    ('SAMPLES', "Samples", "Sampled points: the same values, six times less "
+                                    ('SAMPLES', "Samples", "Sampled points: the same values, 4.5 times less "
                                      "memory, faster; Graph Editor > Key > Un-Bake makes keyframes")],
                              default='KEYFRAMES')
     whole_folder: BoolProperty(name="Whole folder", default=False, description="Import every .bvh of the folder")
