@@ -339,3 +339,21 @@ def test_vae_precision_modes_train_alike():
     if not nn.bf16_available():
         with pytest.raises(ValueError, match="AVX512-BF16"):
             nn.VAE(2048, (512,), 2).train(x, epochs=1, precision="bf16")
+
+
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_vae_stored_gradient_path_equals_fused_path(precision):
+    """With grad_clip > 0 the whole gradient is stored, checked and then applied (and, in bf16,
+    the weight copies refreshed after it); with a clip no gradient reaches, that path trains
+    bit for bit like the fused per-block update."""
+    if precision == "bf16" and not nn.bf16_available():
+        pytest.skip("this CPU has no AVX512-BF16")
+    rng = np.random.default_rng(8)
+    x = (rng.standard_normal((40, 2048)).astype(np.float32)) * 0.2
+    runs = []
+    for clip in (0.0, 1e30):
+        v = nn.VAE(2048, (512, 32), 4, seed=3)
+        h = v.train(x, epochs=3, batch_size=16, learning_rate=1e-3, seed=1, grad_clip=clip, precision=precision)
+        runs.append((h, v.sample(4, seed=2)))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
