@@ -11,6 +11,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import time
 from pathlib import Path
@@ -40,9 +41,16 @@ def ui(tmp_path_factory):
     cmd = [XVFB_RUN, "-a", "-s", "-screen 0 1280x800x24", BLENDER, "--factory-startup",
            "--enable-event-simulate", "--python-use-system-env", "--python", str(DRIVER), "--", str(out)]
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=240)
+    # a session of its own: on a timeout the whole group (xvfb-run, Xvfb, Blender) is killed
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+                            start_new_session=True)
+    try:
+        text, _ = proc.communicate(timeout=240)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        text, _ = proc.communicate()
+        pytest.fail(f"the UI session did not end within 240 s:\n{text[-6000:]}")
     wall = time.perf_counter() - t0
-    text = proc.stdout + proc.stderr
     if not out.is_file() and GL_FAILURE.search(text):
         pytest.skip(f"Blender could not open a window under Xvfb: {GL_FAILURE.search(text).group(0)}")
     assert out.is_file(), f"exit {proc.returncode}, no result file:\n{text[-6000:]}"

@@ -56,6 +56,9 @@ def _finish(status: int) -> None:
     RESULT["runtime_s"] = round(time.perf_counter() - T0, 3)
     OUT.write_text(json.dumps(RESULT, indent=1))
     sys.stdout.flush()
+    if RESULT.get("work"):
+        shutil.rmtree(RESULT["work"], ignore_errors=True)
+    shutil.rmtree(bpy.app.tempdir, ignore_errors=True)  # Blender's session folder (os._exit skips it)
     os._exit(status)  # no quit.blend, no preferences written; the status reaches the caller
 
 
@@ -310,11 +313,12 @@ def _scenario():
 
     locostyle.unregister()
     RESULT["unregistered"] = not hasattr(bpy.types.Scene, "locostyle")
-    shutil.rmtree(work, ignore_errors=True)
 
 
 def main() -> None:
     faulthandler.enable(all_threads=True)  # a crash prints every thread's Python stack
+    # a watchdog that needs neither the main loop nor the GIL: stacks, then exit
+    faulthandler.dump_traceback_later(WATCHDOG + 15.0, exit=True)
     bpy.context.preferences.view.show_splash = False  # the splash would take the first Esc
     sys.path.insert(0, str(ROOT / "addon"))
     _spy_train_panel()
@@ -338,7 +342,8 @@ def main() -> None:
             _finish(1)
         return TICK
 
-    bpy.app.timers.register(tick, first_interval=0.5)
+    # persistent: the scenario opens a file, which drops the other timers
+    bpy.app.timers.register(tick, first_interval=0.5, persistent=True)
 
 
 main()
