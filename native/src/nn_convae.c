@@ -35,6 +35,7 @@
  * (ls_convae_set_holden_unpool) so the comparison can be re-run. */
 #include "ls_nn.h"
 #include "nn_convae.h"
+#include "nn_gemm.h"
 #include "nn_layers.h"
 #include "nn_train.h"
 
@@ -207,7 +208,7 @@ static void poly_weights_flip(float *Vr, const float *V, int C, int F, int NJ)
 /* out [B, T, C] = decoder(y [B, T/2, F]) with polyphase weights V; ycols
  * [CC*S, NJ*F] workspace. */
 static void poly_decode(float *out, float *ycols, const float *y, const float *V, const float *bd,
-                        int B, int S, int C, int F, int NJ)
+                        int B, int S, int C, int F, int NJ, const float *VT)
 {
     for (size_t r = 0; r < (size_t)B * S; r++) {
         memcpy(out + r * 2 * C, bd, sizeof(float) * C);
@@ -216,19 +217,31 @@ static void poly_decode(float *out, float *ycols, const float *y, const float *V
     for (int c0 = 0; c0 < B; c0 += CC) {
         int cb = B - c0 < CC ? B - c0 : CC;
         ls_im2col_time(ycols, y + (size_t)c0 * S * F, cb, S, F, NJ);
-        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, cb * S, 2 * C, NJ * F, 1.0f, ycols,
-                    NJ * F, V, NJ * F, 1.0f, out + (size_t)c0 * S * 2 * C, 2 * C);
+        if (VT) /* training on one thread: ls_gemm with V^T [NJ*F, 2C] */
+            ls_gemm(cb * S, 2 * C, NJ * F, ycols, (size_t)NJ * F, VT, (size_t)2 * C,
+                    out + (size_t)c0 * S * 2 * C, (size_t)2 * C, 1);
+        else
+            cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, cb * S, 2 * C, NJ * F, 1.0f, ycols,
+                        NJ * F, V, NJ * F, 1.0f, out + (size_t)c0 * S * 2 * C, 2 * C);
     }
 }
 
 /* Encoder without dropout: xcols [CC*T, K*C], h [B*T, F] workspaces. */
 static void encode_batch(const ls_convae *m, const float *x, int B, float *xcols, float *h,
-                         float *y, uint8_t *arg)
+                         float *y, uint8_t *arg, const float *WeT)
 {
     const ls_convae_config *c = &m->cfg;
     int T = c->window, C = c->channels, F = c->filters, K = c->kernel;
     for (int c0 = 0; c0 < B; c0 += CC) {
         int cb = B - c0 < CC ? B - c0 : CC;
+        if (WeT) { /* training on one thread: ls_gemm with We^T [K*C, F] */
+            float *hc = h + (size_t)c0 * T * F;
+            ls_im2col_time(xcols, x + (size_t)c0 * T * C, cb, T, C, K);
+            for (size_t r = 0; r < (size_t)cb * T; r++)
+                memcpy(hc + r * F, m->ps.params + m->be, sizeof(float) * F);
+            ls_gemm(cb * T, F, K * C, xcols, (size_t)K * C, WeT, (size_t)F, hc, (size_t)F, 1);
+            continue;
+        }
         ls_conv1d_forward(h + (size_t)c0 * T * F, xcols, x + (size_t)c0 * T * C,
                           m->ps.params + m->we, m->ps.params + m->be, cb, T, C, F, K);
     }
@@ -268,7 +281,7 @@ int ls_convae_encode(const ls_convae *m, const float *x, int n, float *y, int th
     ls_set_threads(threads);
     for (int i0 = 0; i0 < n; i0 += ENC_CHUNK) {
         int b = n - i0 < ENC_CHUNK ? n - i0 : ENC_CHUNK;
-        encode_batch(m, x + (size_t)i0 * T * C, b, xcols, h, y + (size_t)i0 * S * F, arg);
+        encode_batch(m, x + (size_t)i0 * T * C, b, xcols, h, y + (size_t)i0 * S * F, arg, NULL);
     }
     free(xcols), free(h), free(arg);
     return LS_OK;
@@ -295,7 +308,7 @@ int ls_convae_decode(const ls_convae *m, const float *y, int n, float *x, int th
     for (int i0 = 0; i0 < n; i0 += ENC_CHUNK) {
         int b = n - i0 < ENC_CHUNK ? n - i0 : ENC_CHUNK;
         poly_decode(x + (size_t)i0 * T * C, ycols, y + (size_t)i0 * S * F, V,
-                    m->ps.params + m->bd, b, S, C, F, NJ);
+                    m->ps.params + m->bd, b, S, C, F, NJ, NULL);
     }
     free(V), free(ycols);
     return LS_OK;
@@ -308,6 +321,8 @@ struct convae_work {
     float *V, *Vr, *ycols, *dcols, *dV;
     float *u, *ucols; /* Holden mode: un-pooled map and its im2col (dcols reused for du cols) */
     uint8_t *arg, *slot;
+    int fast;          /* 1: products through ls_gemm (AVX-512, one thread) */
+    float *WeT, *VT, *tA; /* its transposes: We^T, V^T, one chunk's dout^T or dh^T */
     void *blocks[20];
     int n_blocks;
 };
@@ -345,6 +360,10 @@ static int work_alloc(convae_work *w, const ls_convae *m, int B)
              (w->dV = work_take(w, fs * 2 * C * NJ * F)) &&
              (w->ycols = work_take(w, fs * (Bz < CC ? Bz : CC) * S * NJ * F)) &&
              (w->dcols = work_take(w, fs * (Bz < CC ? Bz : CC) * S * NJ * 2 * C));
+    size_t cc = Bz < CC ? Bz : CC, ta = 2 * C * cc * S > F * cc * T ? 2 * C * cc * S : F * cc * T;
+    if (ok)
+        ok = (w->WeT = work_take(w, fs * K * C * F)) && (w->VT = work_take(w, fs * 2 * C * NJ * F)) &&
+             (w->tA = work_take(w, fs * ta));
     if (ok && m->holden)
         ok = (w->u = work_take(w, fs * Bz * T * F)) &&
              (w->ucols = work_take(w, fs * Bz * T * K * F)) &&
@@ -388,11 +407,14 @@ static double train_step(ls_convae *m, convae_work *w, int B, ls_rng *r)
     float *g = m->ps.grads;
     /* encoder */
     ls_dropout_forward(w->xd, w->mask, w->xb, nx, c->dropout, r);
-    encode_batch(m, w->xd, B, w->xcols, w->h, w->y, w->arg);
+    if (w->fast) ls_transpose(w->WeT, (size_t)F, m->ps.params + m->we, F, K * C, (size_t)K * C);
+    encode_batch(m, w->xd, B, w->xcols, w->h, w->y, w->arg, w->fast ? w->WeT : NULL);
     /* decoder */
     if (!m->holden) {
         poly_weights(w->V, m->ps.params + m->wd, C, F, K, 1.0f);
-        poly_decode(w->out, w->ycols, w->y, w->V, m->ps.params + m->bd, B, S, C, F, NJ);
+        if (w->fast) ls_transpose(w->VT, (size_t)2 * C, w->V, 2 * C, NJ * F, (size_t)NJ * F);
+        poly_decode(w->out, w->ycols, w->y, w->V, m->ps.params + m->bd, B, S, C, F, NJ,
+                    w->fast ? w->VT : NULL);
     } else {
         for (size_t i = 0; i < (size_t)B * S * F; i++) w->slot[i] = (uint8_t)(ls_rng_u64(r) >> 63);
         ls_unpool_slot_forward(w->u, w->y, w->slot, B, S, F);
@@ -416,9 +438,17 @@ static double train_step(ls_convae *m, convae_work *w, int B, ls_rng *r)
             int cb = B - c0 < CC ? B - c0 : CC;
             const float *dout = w->dout + (size_t)c0 * T * C;
             ls_im2col_time(w->ycols, w->y + (size_t)c0 * S * F, cb, S, F, NJ);
+            ls_im2col_time(w->dcols, dout, cb, S, 2 * C, NJ);
+            if (w->fast) {
+                ls_transpose(w->tA, (size_t)cb * S, dout, cb * S, 2 * C, (size_t)2 * C);
+                ls_gemm(2 * C, NJ * F, cb * S, w->tA, (size_t)cb * S, w->ycols, (size_t)NJ * F, w->dV,
+                        (size_t)NJ * F, c0 > 0);
+                ls_gemm(cb * S, F, NJ * 2 * C, w->dcols, (size_t)NJ * 2 * C, w->Vr, (size_t)F,
+                        w->dy + (size_t)c0 * S * F, (size_t)F, 0);
+                continue;
+            }
             cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, 2 * C, NJ * F, cb * S, 1.0f, dout,
                         2 * C, w->ycols, NJ * F, c0 ? 1.0f : 0.0f, w->dV, NJ * F);
-            ls_im2col_time(w->dcols, dout, cb, S, 2 * C, NJ);
             cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, cb * S, F, NJ * 2 * C, 1.0f,
                         w->dcols, NJ * 2 * C, w->Vr, F, 0.0f, w->dy + (size_t)c0 * S * F, F);
         }
@@ -444,6 +474,12 @@ static double train_step(ls_convae *m, convae_work *w, int B, ls_rng *r)
     for (int c0 = 0; c0 < B; c0 += CC) {
         int cb = B - c0 < CC ? B - c0 : CC;
         ls_im2col_time(w->xcols, w->xd + (size_t)c0 * T * C, cb, T, C, K);
+        if (w->fast) {
+            ls_transpose(w->tA, (size_t)cb * T, w->dh + (size_t)c0 * T * F, cb * T, F, (size_t)F);
+            ls_gemm(F, K * C, cb * T, w->tA, (size_t)cb * T, w->xcols, (size_t)K * C, g + m->we,
+                    (size_t)K * C, c0 > 0);
+            continue;
+        }
         cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, F, K * C, cb * T, 1.0f,
                     w->dh + (size_t)c0 * T * F, F, w->xcols, K * C, c0 ? 1.0f : 0.0f, g + m->we,
                     K * C);
@@ -484,6 +520,7 @@ int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *
     if (history)
         for (int i = 0; i < tc->epochs; i++) history[i] = NAN;
     ls_set_threads(tc->threads);
+    w.fast = tc->threads == 1 && ls_gemm_available(); /* as the VAE: see nn_gemm.h */
     ls_param_state_reset_adam(&m->ps, m->n_params);
     ls_adam opt = {tc->learning_rate, tc->beta1, tc->beta2, tc->eps, 0};
     ls_rng r;
@@ -550,9 +587,15 @@ int ls_convae_train(ls_convae *m, const float *x, int n, const ls_train_config *
 
 double ls_convae_loss_grad(ls_convae *m, const float *x, int B, float *grads)
 {
+    return ls_convae_loss_grad_path(m, x, B, grads, 1);
+}
+
+double ls_convae_loss_grad_path(ls_convae *m, const float *x, int B, float *grads, int fast)
+{
     convae_work *wp = get_work(m, B);
     if (!wp) return NAN;
     convae_work w = *wp;
+    w.fast = fast && ls_gemm_available();
     float p = m->cfg.dropout;
     m->cfg.dropout = 0.0f;
     ls_rng r;

@@ -13,6 +13,9 @@ void ls_convae_set_holden_unpool(ls_convae *m, int on);
 /* Reconstruction loss of x[B, window, channels] without dropout and its
  * gradient w.r.t. all parameters (grads may be NULL).  NaN if out of memory. */
 double ls_convae_loss_grad(ls_convae *m, const float *x, int B, float *grads);
+/* The same with the products forced: fast = 1 ls_gemm (when the CPU has
+ * AVX-512; ls_convae_loss_grad does whenever it can), 0 OpenBLAS. */
+double ls_convae_loss_grad_path(ls_convae *m, const float *x, int B, float *grads, int fast);
 
 /* The decoder's output bias [channels] (added to every frame). */
 const float *ls_convae_output_bias(const ls_convae *m);

@@ -2,6 +2,7 @@
  * shape class against a double-precision reference, accumulation, row
  * strides, and the VAE's loss gradient through it against OpenBLAS. */
 #include "test.h"
+#include "../src/nn_convae.h"
 #include "../src/nn_gemm.h"
 #include "../src/nn_layers.h"
 #include "../src/nn_vae.h"
@@ -149,8 +150,43 @@ static void test_vae_gradient_paths_agree(void)
     ls_vae_free(m);
 }
 
+/* The same for the ConvAE (encoder convolution, polyphase decoder), at a
+ * size with several chunks of clips and every tile remainder. */
+static void test_convae_gradient_paths_agree(void)
+{
+    if (!ls_gemm_available()) return;
+    ls_convae_config c = {7, 13, 5, 10, 0.0f};
+    ls_convae *m = NULL;
+    ls_error err;
+    CHECK(ls_convae_create(&m, &c, 4, &err) == LS_OK);
+    if (!m) return;
+    int B = 11; /* two chunks of clips (8 + 3) */
+    ls_rng r;
+    ls_rng_seed(&r, 6);
+    float *x = malloc(sizeof(float) * B * 10 * 7);
+    fill(x, (size_t)B * 70, &r);
+    size_t np = ls_convae_num_params(m);
+    float *g0 = malloc(sizeof(float) * np), *g1 = malloc(sizeof(float) * np);
+    double l0 = ls_convae_loss_grad_path(m, x, B, g0, 0);
+    double l1 = ls_convae_loss_grad_path(m, x, B, g1, 1);
+    CHECK_NEAR(l1, l0, 1e-5 * fabs(l0));
+    double worst = 0, scale = 0;
+    for (size_t i = 0; i < np; i++) {
+        double d = fabs((double)g1[i] - g0[i]);
+        if (!(d <= worst)) worst = d;
+        if (fabs(g0[i]) > scale) scale = fabs(g0[i]);
+    }
+    CHECK(scale > 0);
+    CHECK(worst <= 1e-5 * scale);
+    free(g0);
+    free(g1);
+    free(x);
+    ls_convae_free(m);
+}
+
 void tests_gemm(void)
 {
+    LS_TEST(test_convae_gradient_paths_agree);
     LS_TEST(test_gemm_matches_reference);
     LS_TEST(test_gemm_repeats_exactly);
     LS_TEST(test_transpose);
