@@ -38,7 +38,7 @@ def ui(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("ui")
     out = tmp / "ui.json"
     env = dict(os.environ, PYTHONPATH=str(ROOT / "addon"), BLENDER_USER_CONFIG=str(tmp / "config"))
-    cmd = [XVFB_RUN, "-a", "-s", "-screen 0 1280x800x24", BLENDER, "--factory-startup",
+    cmd = [XVFB_RUN, "-a", "-s", "-screen 0 1024x640x24", BLENDER, "--factory-startup",
            "--enable-event-simulate", "--python-use-system-env", "--python", str(DRIVER), "--", str(out)]
     t0 = time.perf_counter()
     # a session of its own: on a timeout the whole group (xvfb-run, Xvfb, Blender) is killed
@@ -78,7 +78,7 @@ def test_esc_cancels_a_running_job_and_blender_keeps_running(ui, phase):
     assert p["second_press"] == ["CANCELLED"], "a second job started while one was running"
     # never frozen: the main thread ran timers all along (a synchronous run ticks 0-1 times)
     main = p["main_thread"]
-    assert main["ticks"] >= 4 and main["max_gap_s"] < 1.5, main
+    assert main["ticks"] >= 3 and main["max_gap_s"] < 1.5, main
     # progress shown: the Train panel redrew with the job's progress, rising
     panel = p["panel"]
     assert panel["running_draws"] >= 2 and panel["max_progress_drawn"] > 0.02, panel

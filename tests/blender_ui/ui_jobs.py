@@ -2,7 +2,7 @@
 
 Run by tests/test_ui_blender.py under a virtual X server::
 
-    PYTHONPATH=addon xvfb-run -a -s "-screen 0 1280x800x24" blender --factory-startup \
+    PYTHONPATH=addon xvfb-run -a -s "-screen 0 1024x640x24" blender --factory-startup \
         --enable-event-simulate --python-use-system-env --python tests/blender_ui/ui_jobs.py -- OUT.json [SHOT_DIR]
 
 Everything happens in ``bpy.app.timers`` callbacks of the live session (they fire only
