@@ -575,7 +575,10 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
     ls_adam_step bs = sink->step;
     bs.l1 = 0.0f; /* no penalty on biases */
     ls_adam_update(m->ps.params + l->b, gb, m->ps.adam_m + l->b, m->ps.adam_v + l->b, (size_t)out, &bs);
-    if (in <= BLOCK_FLOATS && (out >= in || out * 8 > BLOCK_FLOATS)) {
+    /* row blocks keep p, m and v of a block contiguous, so Adam streams them;
+     * column blocks (a wide W with few rows, OpenBLAS only: its products
+     * prefer them) read 2 KB pieces of 512 rows and ran 10-15 % slower here */
+    if (in <= BLOCK_FLOATS && (f || out >= in || out * 8 > BLOCK_FLOATS)) {
         int rb = BLOCK_FLOATS / in;
         if (rb > 1) rb &= ~1; /* even: whole row pairs for the bf16 pair layout */
         for (int r0 = 0; r0 < out; r0 += rb) {
