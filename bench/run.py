@@ -1,6 +1,6 @@
 """Benchmark of the neural core, side by side with the PyTorch peer, both on 1 thread.
 
-    /usr/bin/python3 bench/run.py [--quick] [--json FILE] [--no-peer]
+    /usr/bin/python3 bench/run.py [--quick] [--json FILE] [--no-peer] [--markdown] [--paper]
 
 Ours runs in this process through locostyle.nn; the peer (bench/peer_torch.py) runs in a
 child process with the same shapes (the paper's) and synthetic data.  The peer gets glibc
@@ -103,6 +103,19 @@ def bench_convae(batch: int, n: int, epochs: int) -> tuple:
     with Clock() as c:
         m.train(x, epochs=epochs, batch_size=batch, learning_rate=1e-5, threads=1)
     return n * epochs / c.wall, n * epochs / c.cpu
+
+
+def bench_paper_workload() -> tuple:
+    """The paper's workload measured, not projected: one CVAE call of 300 epochs over 749
+    clips at batch 32 (default precision, 1 thread).  Seconds: (wall, CPU)."""
+    rng = np.random.default_rng(0)
+    x = (rng.standard_normal((PAPER_CLIPS, INPUT_DIM), dtype=np.float32) * 0.5)
+    v = nn.VAE(INPUT_DIM, HIDDEN, LATENT, seed=0)
+    target = nn.gram_mean(rng.standard_normal((4, TIME, FILTERS), dtype=np.float32))
+    st = nn.StyleTarget(gram=target, alpha=200.0)
+    with Clock() as c:
+        v.train(x, epochs=PAPER_EPOCHS, batch_size=32, learning_rate=1e-4, style=st, threads=1)
+    return c.wall, c.cpu
 
 
 def bench_sample(n: int, repeats: int) -> tuple:
@@ -221,6 +234,7 @@ def table(r: dict) -> str:
         ("sample 1000 clips (s)", "sample_1000_s", False, ">= 1.3x"),
         ("paper workload 749x300 b32 (s)", "paper_workload_s", False, "< 120 s"),
         ("paper workload, precision fp32 (s)", "paper_workload_fp32_s", False, ""),
+        ("paper workload, measured (--paper) (s)", "paper_workload_measured_s", False, "< 120 s"),
         ("sgemm 1024^3 (GFLOP/s)", "sgemm_gflops", True, ""),
     ]
     lines = [f"{'work':40s} {'ours':>10s} {'peer':>10s} {'ratio':>7s}  goal", "-" * 78]
@@ -248,6 +262,7 @@ def markdown(r: dict) -> str:
         ("sampling 1,000 clips (s)", "sample_1000_s", False, ">= 1.3x"),
         ("paper workload, 749 clips x 300 epochs, b32 (s)", "paper_workload_s", False, "< 120 s"),
         ("paper workload, precision fp32 (s)", "paper_workload_fp32_s", False, ""),
+        ("paper workload, measured with --paper (s)", "paper_workload_measured_s", False, "< 120 s"),
         ("sgemm 1024^3 (GFLOP/s)", "sgemm_gflops", True, ""),
     ]
     cpu = r.get("cpu_time", {})
@@ -275,6 +290,8 @@ def main() -> None:
     ap.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     ap.add_argument("--no-peer", action="store_true", help="skip the PyTorch peer")
     ap.add_argument("--markdown", action="store_true", help="also print a markdown table")
+    ap.add_argument("--paper", action="store_true",
+                    help="also run the paper's workload for real (749 clips x 300 epochs, ~2 min)")
     ap.add_argument("--repeat", type=int, default=None,
                     help="alternate ours and the peer this many times and keep the best of each "
                          "(default 1 with --quick, else 2)")
@@ -301,6 +318,10 @@ def main() -> None:
             # the peer runs float32 either way: its figures face our fp32 rows too
             src["peer_cvae_train_b32_fp32_samples_per_s"] = peer_b32
             src["peer_paper_workload_fp32_s"] = src["peer_paper_workload_s"]
+    if args.paper:
+        wall_s, cpu_s = bench_paper_workload()
+        r["paper_workload_measured_s"] = wall_s
+        r["cpu_time"]["paper_workload_measured_s"] = cpu_s
     r["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}"
     r["quick"] = args.quick
     r["repeat"] = repeat
