@@ -5,6 +5,7 @@
  * carry their own target attribute and are only called after
  * ls_bf16_available(). */
 #include "nn_bf16.h"
+#include "nn_gemm.h"
 
 #include <string.h>
 
@@ -185,10 +186,12 @@ TGT static inline __attribute__((always_inline)) void tile(const int mr, const i
         else tile(n, 0, kp, A, ldaw, B, ldb, C, ldc, acc, m0, m1);                              \
         break;
 
-TGT static void bf16_tile_any(int mr, int two, int kp, const uint32_t *A, size_t ldaw,
-                         const uint32_t *B, size_t ldb, float *C, size_t ldc, int acc,
-                         __mmask16 m0, __mmask16 m1)
+TGT static void bf16_tile_any(int mr, int two, int kp, const void *Av, size_t ldaw,
+                              const void *Bv, size_t ldb, float *C, size_t ldc, int acc,
+                              unsigned mask0, unsigned mask1)
 {
+    const uint32_t *A = Av, *B = Bv;
+    __mmask16 m0 = (__mmask16)mask0, m1 = (__mmask16)mask1;
     switch (mr) {
         TILE_CASE(1) TILE_CASE(2) TILE_CASE(3) TILE_CASE(4) TILE_CASE(5) TILE_CASE(6)
         TILE_CASE(7) TILE_CASE(8) TILE_CASE(9) TILE_CASE(10) TILE_CASE(11)
@@ -198,29 +201,6 @@ TGT static void bf16_tile_any(int mr, int two, int kp, const uint32_t *A, size_t
     }
 }
 
-TGT static void bf16_gemm_avx512(int M, int N, int Kp, const uint16_t *A, size_t lda,
-                            const uint32_t *B, size_t ldb, float *C, size_t ldc, int accumulate)
-{
-    const uint32_t *Aw = (const uint32_t *)(const void *)A;
-    size_t ldaw = lda / 2;
-    for (int k0 = 0; k0 < Kp; k0 += KC) {
-        int kc = Kp - k0 < KC ? Kp - k0 : KC;
-        int acc = accumulate || k0 > 0;
-        for (int n0 = 0; n0 < N; n0 += 32) {
-            int nc = N - n0 < 32 ? N - n0 : 32;
-            int two = nc > 16;
-            __mmask16 m0 = nc >= 16 ? (__mmask16)0xffff : (__mmask16)((1u << nc) - 1u);
-            __mmask16 m1 = nc >= 32 ? (__mmask16)0xffff
-                           : two    ? (__mmask16)((1u << (nc - 16)) - 1u)
-                                    : (__mmask16)0;
-            for (int mi = 0; mi < M; mi += MR) {
-                int mr = M - mi < MR ? M - mi : MR;
-                bf16_tile_any(mr, two, kc, Aw + (size_t)mi * ldaw + k0, ldaw, B + (size_t)k0 * ldb + n0,
-                         ldb, C + (size_t)mi * ldc + n0, ldc, acc, m0, m1);
-            }
-        }
-    }
-}
 #endif
 
 void ls_gemm_bf16(int M, int N, int Kp, const uint16_t *A, size_t lda, const uint32_t *B,
@@ -229,7 +209,8 @@ void ls_gemm_bf16(int M, int N, int Kp, const uint16_t *A, size_t lda, const uin
     if (M <= 0 || N <= 0) return;
 #ifdef LS_BF16_X86
     if (Kp > 0 && ls_bf16_available()) {
-        bf16_gemm_avx512(M, N, Kp, A, lda, B, ldb, C, ldc, accumulate);
+        /* A's rows as 32-bit words: each holds the pair of columns (2k, 2k + 1) */
+        ls_gemm_tiles(M, N, Kp, A, lda / 2, B, ldb, C, ldc, accumulate, KC, MR, bf16_tile_any);
         return;
     }
 #endif

@@ -68,9 +68,12 @@ TGT static inline __attribute__((always_inline)) void tile(const int mr, const i
         else tile(n, 0, kc, A, lda, B, ldb, C, ldc, acc, m0, m1);                               \
         break;
 
-TGT static void f32_tile_any(int mr, int two, int kc, const float *A, size_t lda, const float *B,
-                         size_t ldb, float *C, size_t ldc, int acc, __mmask16 m0, __mmask16 m1)
+TGT static void f32_tile_any(int mr, int two, int kc, const void *Av, size_t lda, const void *Bv,
+                             size_t ldb, float *C, size_t ldc, int acc, unsigned mask0,
+                             unsigned mask1)
 {
+    const float *A = Av, *B = Bv;
+    __mmask16 m0 = (__mmask16)mask0, m1 = (__mmask16)mask1;
     switch (mr) {
         TILE_CASE(1) TILE_CASE(2) TILE_CASE(3) TILE_CASE(4) TILE_CASE(5) TILE_CASE(6)
         TILE_CASE(7) TILE_CASE(8) TILE_CASE(9) TILE_CASE(10) TILE_CASE(11)
@@ -80,27 +83,6 @@ TGT static void f32_tile_any(int mr, int two, int kc, const float *A, size_t lda
     }
 }
 
-TGT static void f32_gemm_avx512(int M, int N, int K, const float *A, size_t lda, const float *B,
-                            size_t ldb, float *C, size_t ldc, int accumulate)
-{
-    for (int k0 = 0; k0 < K; k0 += KC) {
-        int kc = K - k0 < KC ? K - k0 : KC;
-        int acc = accumulate || k0 > 0;
-        for (int n0 = 0; n0 < N; n0 += 32) {
-            int nc = N - n0 < 32 ? N - n0 : 32;
-            int two = nc > 16;
-            __mmask16 m0 = nc >= 16 ? (__mmask16)0xffff : (__mmask16)((1u << nc) - 1u);
-            __mmask16 m1 = nc >= 32 ? (__mmask16)0xffff
-                           : two    ? (__mmask16)((1u << (nc - 16)) - 1u)
-                                    : (__mmask16)0;
-            for (int m0r = 0; m0r < M; m0r += MR) {
-                int mr = M - m0r < MR ? M - m0r : MR;
-                f32_tile_any(mr, two, kc, A + (size_t)m0r * lda + k0, lda, B + (size_t)k0 * ldb + n0,
-                         ldb, C + (size_t)m0r * ldc + n0, ldc, acc, m0, m1);
-            }
-        }
-    }
-}
 #endif
 
 void ls_gemm(int M, int N, int K, const float *A, size_t lda, const float *B, size_t ldb,
@@ -109,7 +91,7 @@ void ls_gemm(int M, int N, int K, const float *A, size_t lda, const float *B, si
     if (M <= 0 || N <= 0) return;
 #ifdef LS_GEMM_X86
     if (K > 0 && ls_gemm_available()) {
-        f32_gemm_avx512(M, N, K, A, lda, B, ldb, C, ldc, accumulate);
+        ls_gemm_tiles(M, N, K, A, lda, B, ldb, C, ldc, accumulate, KC, MR, f32_tile_any);
         return;
     }
 #endif
@@ -121,6 +103,26 @@ void ls_gemm(int M, int N, int K, const float *A, size_t lda, const float *B, si
             for (int k = 0; k < K; k++) s += A[(size_t)i * lda + k] * B[(size_t)k * ldb + n];
             C[(size_t)i * ldc + n] = s;
         }
+}
+
+void ls_gemm_tiles(int M, int N, int K, const void *A, size_t lda, const void *B, size_t ldb,
+                   float *C, size_t ldc, int accumulate, int kc_max, int mr_max, ls_tile_fn tile)
+{
+    const char *a = A, *b = B;
+    for (int k0 = 0; k0 < K; k0 += kc_max) {
+        int kc = K - k0 < kc_max ? K - k0 : kc_max;
+        int acc = accumulate || k0 > 0;
+        for (int n0 = 0; n0 < N; n0 += 32) {
+            int nc = N - n0 < 32 ? N - n0 : 32, two = nc > 16;
+            unsigned m0 = nc >= 16 ? 0xffffu : (1u << nc) - 1u;
+            unsigned m1 = nc >= 32 ? 0xffffu : two ? (1u << (nc - 16)) - 1u : 0u;
+            for (int i = 0; i < M; i += mr_max) {
+                int mr = M - i < mr_max ? M - i : mr_max;
+                tile(mr, two, kc, a + 4 * ((size_t)i * lda + k0), lda, b + 4 * ((size_t)k0 * ldb + n0),
+                     ldb, C + (size_t)i * ldc + n0, ldc, acc, m0, m1);
+            }
+        }
+    }
 }
 
 void ls_transpose(float *dst, size_t ldd, const float *src, int rows, int cols, size_t lds)

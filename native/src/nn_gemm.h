@@ -26,6 +26,16 @@ int ls_gemm_available(void);
 void ls_gemm(int M, int N, int K, const float *A, size_t lda, const float *B, size_t ldb,
              float *C, size_t ldc, int accumulate);
 
+/* The loop nest shared by the register-tile kernels (this file's float32
+ * one and nn_bf16.c's): k blocks of kc_max, 32-column panels (two 16-lane
+ * halves with masks m0, m1 for a partial panel), row tiles of mr_max.  A and
+ * B elements are 4 bytes (a float, or a pair of bf16); lda and ldb count
+ * them.  tile computes C [mr, panel] (+)= A [mr, kc] B [kc, panel]. */
+typedef void (*ls_tile_fn)(int mr, int two, int kc, const void *A, size_t lda, const void *B,
+                           size_t ldb, float *C, size_t ldc, int acc, unsigned m0, unsigned m1);
+void ls_gemm_tiles(int M, int N, int K, const void *A, size_t lda, const void *B, size_t ldb,
+                   float *C, size_t ldc, int accumulate, int kc_max, int mr_max, ls_tile_fn tile);
+
 /* dst [cols, rows] = transpose of src [rows, cols]: dst[c * ldd + r] = src[r * lds + c]. */
 void ls_transpose(float *dst, size_t ldd, const float *src, int rows, int cols, size_t lds);
 

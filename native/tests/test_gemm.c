@@ -104,6 +104,19 @@ static void test_transpose(void)
     CHECK(bad == 0);
 }
 
+/* got within rel * max|want| of want everywhere (and want not all zero). */
+static void check_close(const float *got, const float *want, size_t n, double rel)
+{
+    double worst = 0, scale = 0;
+    for (size_t i = 0; i < n; i++) {
+        double d = fabs((double)got[i] - want[i]);
+        if (!(d <= worst)) worst = d; /* NaN propagates */
+        if (fabs(want[i]) > scale) scale = fabs(want[i]);
+    }
+    CHECK(scale > 0);
+    CHECK(worst <= rel * scale);
+}
+
 /* The VAE's loss gradient through ls_gemm equals the OpenBLAS path's within
  * float32 rounding, for a model with the VAE's real layer kinds at a size
  * where every tile remainder occurs (widths 70 -> 40 -> 13 -> latent 5). */
@@ -136,14 +149,7 @@ static void test_vae_gradient_paths_agree(void)
     double l0 = ls_vae_loss_grad_path(m, x, B, eps, &st, g0, 0);
     double l1 = ls_vae_loss_grad_path(m, x, B, eps, &st, g1, 1);
     CHECK_NEAR(l1, l0, 1e-5 * fabs(l0));
-    double worst = 0, scale = 0;
-    for (size_t i = 0; i < np; i++) {
-        double d = fabs((double)g1[i] - g0[i]);
-        if (!(d <= worst)) worst = d;
-        if (fabs(g0[i]) > scale) scale = fabs(g0[i]);
-    }
-    CHECK(scale > 0);
-    CHECK(worst <= 1e-5 * scale);
+    check_close(g1, g0, np, 1e-5);
     free(g0);
     free(g1);
     free(x);
@@ -170,14 +176,7 @@ static void test_convae_gradient_paths_agree(void)
     double l0 = ls_convae_loss_grad_path(m, x, B, g0, 0);
     double l1 = ls_convae_loss_grad_path(m, x, B, g1, 1);
     CHECK_NEAR(l1, l0, 1e-5 * fabs(l0));
-    double worst = 0, scale = 0;
-    for (size_t i = 0; i < np; i++) {
-        double d = fabs((double)g1[i] - g0[i]);
-        if (!(d <= worst)) worst = d;
-        if (fabs(g0[i]) > scale) scale = fabs(g0[i]);
-    }
-    CHECK(scale > 0);
-    CHECK(worst <= 1e-5 * scale);
+    check_close(g1, g0, np, 1e-5);
     free(g0);
     free(g1);
     free(x);
