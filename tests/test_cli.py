@@ -130,3 +130,19 @@ def test_ctrl_c_cancels_and_keeps_the_library(workdir):
     assert p.returncode == 130, err
     assert "cancelled" in err and "left as it was" in err
     assert lib.read_bytes() == before
+
+
+def test_precision_option_is_recorded_and_checked(tmp_path):
+    """--precision goes into the library's training settings (add-style reuses it unless told
+    otherwise); a wrong value is refused by the parser, naming the choices."""
+    from locostyle.library import Library
+
+    synthetic_walks(tmp_path / "data", neutral=2, examples=1)
+    lib = tmp_path / "p.lib"
+    run("train", "--data", tmp_path / "data", "--preset", "tiny", "--epochs-ae", 1, "--epochs", 1,
+        "--precision", "fp32", "--out", lib, "--quiet")
+    assert Library.load(lib).settings["precision"] == "fp32"
+    r = run("train", "--data", tmp_path / "data", "--preset", "tiny", "--precision", "half",
+            "--out", tmp_path / "q.lib", check=False)
+    assert r.returncode == 2 and "invalid choice: 'half'" in r.stderr and "fp32" in r.stderr
+    assert not (tmp_path / "q.lib").exists()

@@ -107,6 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "a shorter schedule), small (smaller networks, a minute or two; "
                         "the demo), tiny (seconds; for tests)")
     t.add_argument("--threads", type=_positive_int, default=1, help="BLAS threads (default 1)")
+    t.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto",
+                   help="VAE products: auto (bf16 where the CPU has AVX512-BF16 and 1 thread), "
+                        "fp32 or bf16 (default auto)")
     t.add_argument("--seed", type=_int, default=0, help="random seed (default 0)")
     t.add_argument("--out", required=True, metavar="LIB", help="library file to write")
     t.add_argument("--quiet", action="store_true", help="no progress output")
@@ -121,6 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--alpha", type=_nonneg_float, help="style loss weight (default: the library's)")
     a.add_argument("--epochs", type=_positive_int, help="CVAE epochs (default: the library's)")
     a.add_argument("--threads", type=_positive_int, default=None, help="BLAS threads")
+    a.add_argument("--precision", choices=["auto", "fp32", "bf16"], default=None,
+                   help="CVAE products (default: the library's setting)")
     a.add_argument("--quiet", action="store_true", help="no progress output")
 
     s = sub.add_parser("sample", help="generate walks as BVH files",
@@ -176,7 +181,7 @@ def cmd_train(args) -> int:
               "small": training.TrainSettings.small,
               "tiny": training.TrainSettings.tiny}[args.preset]
     st = preset() if args.preset == "paper" else preset()
-    changes = {"threads": args.threads, "seed": args.seed}
+    changes = {"threads": args.threads, "seed": args.seed, "precision": args.precision}
     if args.epochs_ae:
         changes["epochs_ae"] = args.epochs_ae
     if args.epochs:
@@ -209,6 +214,8 @@ def cmd_add_style(args) -> int:
     st = training.TrainSettings.from_dict(lib.settings)
     if args.threads:
         st = replace(st, threads=args.threads)
+    if args.precision:
+        st = replace(st, precision=args.precision)
     t0 = time.perf_counter()
     lib = training.add_style(args.library, args.name, args.examples, alpha=args.alpha,
                              epochs=args.epochs, settings=st, progress=_ProgressPrinter(args.quiet))

@@ -71,6 +71,9 @@ class TrainSettings:
     mirror_below: int = 20
     threads: int = 1
     seed: int = 0
+    #: the (C)VAEs' products: "auto" (bf16 where the CPU has AVX512-BF16 and threads == 1),
+    #: "fp32" or "bf16"; see locostyle.nn.VAE.train
+    precision: str = "auto"
 
     @classmethod
     def tiny(cls, **overrides) -> "TrainSettings":
@@ -410,7 +413,7 @@ def train_library(files: Sequence, out_path, action: str = "walk",
         sub = _SubProgress(prog, "vae", done / n_total, len(c) / n_total, name)
         hist = _train_model(vae, x, sub, f"vae:{name}", epochs=st.epochs_vae,
                             batch_size=st.batch_vae, learning_rate=st.lr_vae,
-                            seed=st.seed + 1 + k, threads=st.threads)
+                            seed=st.seed + 1 + k, threads=st.threads, precision=st.precision)
         done += len(c)
         primitives[name] = PrimitiveModel(
             name=name, params=np.array(vae.params, dtype=np.float32, copy=True), clips=c,
@@ -582,7 +585,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
         sub = _SubProgress(prog, "cvae", done / total, sizes[p] / total, p)
         hist = _train_model(vae, x, sub, f"cvae:{p}", epochs=epochs, batch_size=st.batch_vae,
                             learning_rate=st.lr_style, seed=st.seed + 100 + k,
-                            threads=st.threads, style=target)
+                            threads=st.threads, style=target, precision=st.precision)
         histories[p] = [float(h) for h in np.asarray(hist).reshape(len(hist), -1)[:, 0]]
         params[p] = np.array(vae.params, dtype=np.float32, copy=True)
         done += sizes[p]
