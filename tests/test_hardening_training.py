@@ -250,11 +250,19 @@ def test_sigkill_during_save_leaves_the_old_or_the_new_file(tmp_path, kind, roun
         generations.append(_check_generation(path, kind))
         left = [q for q in tmp_path.iterdir() if ".tmp" in q.name]
         mid_save += bool(left)
-        for q in left:  # a killed save leaves its temporary file; the target is never touched
-            assert q.name.startswith(path.name + ".tmp")
-            q.unlink()
+        # a killed save leaves its temporary file beside the target (never in its place);
+        # the next save of the same path removes it, so at most one is ever there
+        assert len(left) <= 1
+        for q in left:
+            assert q.name.startswith(path.name + ".tmp-")
     assert mid_save >= 1, "no kill landed inside a save: the test did not exercise the crash"
     assert max(generations) >= 1
+    # a save that completes leaves nothing of the killed ones behind
+    if kind == "store":
+        store.save(path, {"t": np.zeros(10, np.float32)}, {"gen": 99})
+    else:
+        model_file.save(path, v, training={"gen": 99})
+    assert [q.name for q in tmp_path.iterdir()] == [path.name]
 
 
 # ---- numerical safety ------------------------------------------------------------------

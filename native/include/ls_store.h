@@ -28,9 +28,11 @@
  * 7", "entry 'w' truncated at byte 812", "checksum mismatch in entry 'w'").
  * I/O failures are LS_ERR_IO.
  *
- * Saving writes PATH.tmp-XXXXXX in the same folder, fsyncs it, renames it
- * over PATH and fsyncs the folder, so a crash, a failed write or a cancel
- * never leaves a broken file where a good one was. */
+ * Saving writes PATH.tmp-HOST-PID-XXXXXX in the same folder, fsyncs it,
+ * renames it over PATH and fsyncs the folder, so a crash, a failed write or a
+ * cancel never leaves a broken file where a good one was; a save first removes
+ * the temporary files of earlier saves of PATH on this host whose process is
+ * gone (killed between creating and renaming). */
 #ifndef LS_STORE_H
 #define LS_STORE_H
 #include "ls_common.h"

@@ -4,6 +4,7 @@
  * half overwritten). */
 #include "ls_bvh.h"
 #include "bvh_internal.h"
+#include "file_temp.h"
 
 #include <errno.h>
 #include <locale.h>
@@ -268,20 +269,12 @@ int ls_bvh_write(const char *path, const ls_bvh_skeleton *s, double frame_time, 
     int rc = check_motion(s, frame_time, n_frames, values, precision, err, path);
     if (rc) return rc;
 
-    size_t n = strlen(path);
-    char *tmp = malloc(n + 16);
     char *buf = malloc(1 << 18);
-    if (!tmp || !buf) {
-        free(tmp);
-        free(buf);
-        return ls_error_set(err, LS_ERR_NOMEM, "%s: out of memory", path);
-    }
-    memcpy(tmp, path, n);
-    memcpy(tmp + n, ".tmp.XXXXXX", 12);
-    int fd = mkstemp(tmp);
+    if (!buf) return ls_error_set(err, LS_ERR_NOMEM, "%s: out of memory", path);
+    char *tmp = NULL;
+    int fd = ls_temp_beside(path, &tmp); /* also removes leftovers of killed saves */
     if (fd < 0) {
         rc = io_error(err, path, "create a temporary file beside it", errno);
-        free(tmp);
         free(buf);
         return rc;
     }

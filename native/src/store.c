@@ -1,5 +1,6 @@
 /* store.c - versioned, checksummed tensor files, saved atomically (ls_store.h). */
 #include "ls_store.h"
+#include "file_temp.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -372,22 +373,12 @@ int ls_store_save(const char *path, const ls_tensor *tensors, int n, const char 
     put_u32(head + 64, 0); /* reserved flags */
     put_u32(head + 68, ls_crc32(0, head, 68));
 
-    /* Temporary file beside the target. */
-    size_t plen = strlen(path);
-    tmp = (char *)malloc(plen + 16);
-    if (!tmp) {
-        rc = ls_error_set(err, LS_ERR_NOMEM, "cannot save '%s': out of memory", path);
-        goto done;
-    }
-    memcpy(tmp, path, plen);
-    memcpy(tmp + plen, ".tmp-XXXXXX", 12);
-    fd = mkstemp(tmp);
+    /* Temporary file beside the target (leftovers of killed saves removed). */
+    fd = ls_temp_beside(path, &tmp);
     if (fd < 0) {
         char e[128];
         errno_text(errno, e, sizeof e);
         rc = ls_error_set(err, LS_ERR_IO, "cannot save '%s': cannot create a temporary file beside it: %s", path, e);
-        free(tmp);
-        tmp = NULL;
         goto done;
     }
     {

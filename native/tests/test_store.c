@@ -3,10 +3,12 @@
 #include "test.h"
 
 #include <signal.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 static char tmpdir[256];
@@ -295,6 +297,51 @@ static void test_store_atomic_cancel_and_failure(void)
     ls_store_free(s);
 }
 
+/* A save removes the temporary files that killed saves of the same path
+ * left (their process is gone) and keeps those of live writers. */
+static void test_store_save_removes_dead_writers_temp_files(void)
+{
+    const char *p = tmp_path("swept.lss");
+    char path[512], host[256];
+    snprintf(path, sizeof path, "%s", p);
+    ls_error err;
+    CHECK(save_small(path, &err) == LS_OK);
+    /* the file name a save makes carries this host's name and its PID */
+    char cmd[800];
+    snprintf(cmd, sizeof cmd, "ls %s | grep -q 'swept.lss.tmp'", tmpdir);
+    CHECK(system(cmd) != 0);
+    if (gethostname(host, sizeof host) != 0) host[0] = '\0';
+    host[sizeof host - 1] = '\0';
+    char clean[48];
+    size_t k = 0;
+    for (const char *c = host; *c && k < 40; c++)
+        if ((*c >= 'a' && *c <= 'z') || (*c >= 'A' && *c <= 'Z') || (*c >= '0' && *c <= '9') || *c == '.' || *c == '-')
+            clean[k++] = *c;
+    if (k == 0) clean[k++] = 'h';
+    clean[k] = '\0';
+    pid_t child = fork();
+    if (child == 0) _exit(0);
+    CHECK(child > 0);
+    int status;
+    waitpid(child, &status, 0); /* a PID that no longer runs */
+    char dead[600], live[600], other[600];
+    snprintf(dead, sizeof dead, "%s.tmp-%s-%ld-AbC123", path, clean, (long)child);
+    snprintf(live, sizeof live, "%s.tmp-%s-%ld-XyZ789", path, clean, (long)getppid());
+    snprintf(other, sizeof other, "%s.tmp-otherhost-%ld-QwE456", path, (long)child);
+    const char *names[3] = {dead, live, other};
+    for (int i = 0; i < 3; i++) {
+        FILE *f = fopen(names[i], "wb");
+        CHECK(f != NULL);
+        if (f) fclose(f);
+    }
+    CHECK(save_small(path, &err) == LS_OK);
+    CHECK(access(dead, F_OK) != 0);  /* its writer is gone: removed */
+    CHECK(access(live, F_OK) == 0);  /* a running process's: kept */
+    CHECK(access(other, F_OK) == 0); /* another host's: not ours to judge */
+    unlink(live);
+    unlink(other);
+}
+
 static void test_store_many_entries(void)
 {
     enum { N = 3000 };
@@ -341,6 +388,7 @@ void tests_store(void)
     LS_TEST(test_store_save_rejects_bad_input);
     LS_TEST(test_store_atomic_cancel_and_failure);
     LS_TEST(test_store_many_entries);
+    LS_TEST(test_store_save_removes_dead_writers_temp_files);
     if (tmpdir[0]) {
         char cmd[300];
         snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmpdir);
