@@ -22,11 +22,11 @@ mkdir -p "$BUILD" "$WORK"
 FLAGS="-std=c11 -g -O1 -fno-omit-frame-pointer -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -D_POSIX_C_SOURCE=200809L -Inative/include -Inative/src"
 
 build() {
-    $CC $FLAGS -o "$BUILD/fuzz_bvh" fuzz/fuzz_bvh.c native/src/bvh_*.c native/src/error.c -lm
-    $CC $FLAGS -o "$BUILD/fuzz_store" fuzz/fuzz_store.c native/src/store.c native/src/error.c
+    $CC $FLAGS -o "$BUILD/fuzz_bvh" fuzz/fuzz_bvh.c native/src/bvh_*.c native/src/file_temp.c native/src/error.c -lm
+    $CC $FLAGS -o "$BUILD/fuzz_store" fuzz/fuzz_store.c native/src/store.c native/src/file_temp.c native/src/error.c
     # the store seeds are written by our own writer (plain build, no fuzzer)
     $CC -std=c11 -O1 -D_POSIX_C_SOURCE=200809L -Inative/include -o "$BUILD/make_store_seeds" \
-        fuzz/make_store_seeds.c native/src/store.c native/src/error.c
+        fuzz/make_store_seeds.c native/src/store.c native/src/file_temp.c native/src/error.c
     mkdir -p fuzz/corpus/store
     "$BUILD/make_store_seeds" fuzz/corpus/store
 }
