@@ -196,6 +196,8 @@ def tiny_library(tmp_path_factory):
 @pytest.mark.parametrize("field,value", [
     ("primitives", []), ("styles", []), ("graphs", []), ("skeleton", []), ("vae", []),
     ("frame_time", "x"), ("timings", 3), ("training_files", 5), ("primitives", {"walk_x": 1}),
+    ("settings", [1, 2]), ("settings", "paper"), ("timings", []), ("training_files", "a.bvh"),
+    ("training_files", [3]),
 ])
 def test_library_with_wrongly_typed_metadata_raises_model_error(tiny_library, tmp_path, field, value):
     """Regression (fix in library.py): a list where a dict belongs raised AttributeError."""
@@ -205,6 +207,19 @@ def test_library_with_wrongly_typed_metadata_raises_model_error(tiny_library, tm
     p = tmp_path / "typed.lib"
     store.save(p, tensors, meta)
     with pytest.raises(locostyle.ModelError, match=r"typed\.lib"):
+        Library.load(p)
+
+
+@pytest.mark.parametrize("value", ["abc", {"a": 1}, ["x"]])
+def test_library_with_a_wrongly_typed_primitive_history_raises_model_error(tiny_library, tmp_path, value):
+    """Regression: a string history was read as a list of its characters."""
+    tensors, meta = store.load(tiny_library)
+    meta = copy.deepcopy(meta)
+    name = next(iter(meta["primitives"]))
+    meta["primitives"][name]["history"] = value
+    p = tmp_path / "hist.lib"
+    store.save(p, tensors, meta)
+    with pytest.raises(locostyle.ModelError, match=r"hist\.lib.*(history|malformed)"):
         Library.load(p)
 
 

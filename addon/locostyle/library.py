@@ -281,6 +281,19 @@ class Library:
         if meta.get("version") != FORMAT_VERSION:
             raise ModelError(f"'{path}': library format version {meta.get('version')}, this "
                              f"LocoStyle reads version {FORMAT_VERSION}")
+        def typed(value, kind, what):
+            """value when it is a kind (a JSON object / list / string), else ModelError."""
+            if not isinstance(value, kind):
+                names = {dict: "an object", list: "a list", str: "a string"}
+                raise ModelError(f"'{path}': malformed style library metadata ({what} is "
+                                 f"{type(value).__name__} {value!r:.40}, expected {names[kind]})")
+            return value
+
+        for key, kind in (("settings", dict), ("timings", dict), ("training_files", list)):
+            if key in meta:
+                typed(meta[key], kind, f"'{key}'")
+        for i, f in enumerate(meta.get("training_files", [])):
+            typed(f, str, f"training_files[{i}]")
         try:
             prims = {}
             for name, pm in meta["primitives"].items():
@@ -288,7 +301,8 @@ class Library:
                     name=name, params=need(f"vae/{name}/params"), clips=need(f"clips/{name}"),
                     durations=need(f"durations/{name}"),
                     duration=DurationModel.from_dict(pm["duration"]),
-                    history=list(pm.get("history", [])))
+                    history=[float(h) for h in typed(pm.get("history", []), list,
+                                                     f"primitive '{name}' history")])
             styles = {}
             n_dec = vae_decoder_size(meta["vae"])
 
@@ -304,14 +318,19 @@ class Library:
 
             for sname, sm in meta["styles"].items():
                 styles[sname] = StyleModel(
-                    name=sname, examples=list(sm["examples"]), alpha=float(sm["alpha"]),
+                    name=sname, examples=[typed(e, str, f"style '{sname}' example")
+                                          for e in typed(sm["examples"], list,
+                                                         f"style '{sname}' examples")],
+                    alpha=float(sm["alpha"]),
                     epochs=int(sm["epochs"]),
                     decoders={p: style_decoder(sname, p) for p in sm["primitives"]},
                     durations={k: DurationModel.from_dict(v) for k, v in sm["durations"].items()},
-                    target_source=dict(sm.get("target_source", {})),
+                    target_source=dict(typed(sm.get("target_source", {}), dict,
+                                             f"style '{sname}' target_source")),
                     seconds=float(sm.get("seconds", 0.0)),
-                    history={k: [float(x) for x in v]
-                             for k, v in dict(sm.get("history", {})).items()})
+                    history={k: [float(x) for x in typed(v, list, f"style '{sname}' history")]
+                             for k, v in typed(sm.get("history", {}), dict,
+                                               f"style '{sname}' history").items()})
             graphs = {a: MotionGraph.from_dict(g) for a, g in meta["graphs"].items()}
             skel = Skeleton(list(meta["skeleton"]["joint_names"]),
                             np.asarray(need("skeleton/parents"), dtype=np.int32),
