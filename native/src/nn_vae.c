@@ -529,14 +529,9 @@ static void adam_block(ls_vae *m, const fast_ws *f, int li, int r0, int nr, int 
     }
     for (int r = 0; r < nr; r += 2) {
         int k = nr - r < 2 ? nr - r : 2;
-        for (int q = 0; q < k; q++)
-            ls_adam_update(p + (r + q) * in, g + (r + q) * ldg, am + (r + q) * in, av + (r + q) * in,
-                           (size_t)nc, st);
-        for (int q = 0; q < k; q++)
-            ls_bf16_convert(f->wh[li] + (size_t)(r0 + r + q) * in + c0, p + (r + q) * in, (size_t)nc);
-        if (f->wp[li])
-            ls_bf16_pack_row_pairs(f->wp[li] + (size_t)((r0 + r) / 2) * in + c0, in, p + r * in, k,
-                                   nc, in);
+        ls_adam_update_2d(p + r * in, g + r * ldg, am + r * in, av + r * in, k, nc, (int)in,
+                          (int)ldg, st);
+        refresh_half(m, f, li, r0 + r, k, c0, nc);
     }
 }
 
@@ -583,13 +578,8 @@ static void layer_param_grads(ls_vae *m, int li, const float *dy, const float *x
         if (rb > 1) rb &= ~1; /* even: whole row pairs for the bf16 pair layout */
         for (int r0 = 0; r0 < out; r0 += rb) {
             int nr = out - r0 < rb ? out - r0 : rb;
-            size_t off = l->w + (size_t)r0 * in;
             dw_block(&o, r0, nr, 0, in, block, (size_t)in);
-            if (f && f->wh[li])
-                adam_block(m, f, li, r0, nr, 0, in, block, (size_t)in, &sink->step);
-            else
-                ls_adam_update(m->ps.params + off, block, m->ps.adam_m + off, m->ps.adam_v + off,
-                               (size_t)nr * in, &sink->step);
+            adam_block(m, f, li, r0, nr, 0, in, block, (size_t)in, &sink->step);
         }
     } else if (out * 8 <= BLOCK_FLOATS) {
         /* column blocks of a wide W (the first encoder layer) */
