@@ -105,19 +105,6 @@ def bench_convae(batch: int, n: int, epochs: int) -> tuple:
     return n * epochs / c.wall, n * epochs / c.cpu
 
 
-def bench_paper_workload() -> tuple:
-    """The paper's workload measured, not projected: one CVAE call of 300 epochs over 749
-    clips at batch 32 (default precision, 1 thread).  Seconds: (wall, CPU)."""
-    rng = np.random.default_rng(0)
-    x = (rng.standard_normal((PAPER_CLIPS, INPUT_DIM), dtype=np.float32) * 0.5)
-    v = nn.VAE(INPUT_DIM, HIDDEN, LATENT, seed=0)
-    target = nn.gram_mean(rng.standard_normal((4, TIME, FILTERS), dtype=np.float32))
-    st = nn.StyleTarget(gram=target, alpha=200.0)
-    with Clock() as c:
-        v.train(x, epochs=PAPER_EPOCHS, batch_size=32, learning_rate=1e-4, style=st, threads=1)
-    return c.wall, c.cpu
-
-
 def bench_sample(n: int, repeats: int) -> tuple:
     """Seconds to sample n clips (VAE prior -> VAE decoder -> conv decoder), best of repeats."""
     v = nn.VAE(INPUT_DIM, HIDDEN, LATENT, seed=0)
@@ -318,10 +305,10 @@ def main() -> None:
             # the peer runs float32 either way: its figures face our fp32 rows too
             src["peer_cvae_train_b32_fp32_samples_per_s"] = peer_b32
             src["peer_paper_workload_fp32_s"] = src["peer_paper_workload_s"]
-    if args.paper:
-        wall_s, cpu_s = bench_paper_workload()
-        r["paper_workload_measured_s"] = wall_s
-        r["cpu_time"]["paper_workload_measured_s"] = cpu_s
+    if args.paper:  # the paper's workload for real: one 300-epoch call over 749 clips
+        rates = bench_cvae(32, PAPER_CLIPS, PAPER_EPOCHS)
+        r["paper_workload_measured_s"] = PAPER_CLIPS * PAPER_EPOCHS / rates[0]
+        r["cpu_time"]["paper_workload_measured_s"] = PAPER_CLIPS * PAPER_EPOCHS / rates[1]
     r["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}"
     r["quick"] = args.quick
     r["repeat"] = repeat
