@@ -57,6 +57,13 @@ def test_train_add_style_info_sample_evaluate(workdir):
     r = run("sample", lib, "--style", "proud", "--steps", 6, "--count", 2, "--seed", 4, "--out", out,
             "--positions")
     files = sorted(out.glob("*.bvh"))
+    # the per-file line reports figures measured on the BVH file as written
+    from locostyle import evaluate
+    line = next(x for x in r.stdout.splitlines() if x.startswith(str(files[0])))
+    fig = evaluate.measure_bvh(files[0])
+    assert f"contact {fig['contact_frac']:.2f}, skate {fig['skate_speed_cm_s']:.1f} cm/s, " \
+           f"jerk {fig['jerk_m_s3']:.0f} m/s^3; BVH fit error mean" in line, line
+    assert "foot sliding" not in r.stdout
     assert [f.name for f in files] == ["proud_000.bvh", "proud_001.bvh"]
     npz = np.load(out / "proud_000.npz")
     assert npz["positions"].shape[1:] == (21, 3) and len(npz["primitives"]) == 6
@@ -70,10 +77,22 @@ def test_train_add_style_info_sample_evaluate(workdir):
     r = run("evaluate", out, "--reference", d / "data", "--json")
     res = json.loads(r.stdout)
     assert res["generated"]["motions"] == 2 and res["reference"]["motions"] == 7
-    assert res["generated"]["bone_length_std_cm"] < 0.1   # exported BVH is rigid
+    assert res["generated"]["bone_cv_max_pct"] < 0.01    # exported BVH is rigid
     assert res["gram_distance"] > 0
+    # the same figures as evaluate.physical_stats of the files read back
+    gen = evaluate.physical_stats([evaluate.load_clip(f) for f in files])
+    for k in evaluate.PHYSICAL_KEYS:
+        assert res["generated"][k] == pytest.approx(gen[k], rel=1e-9), k
+    assert 0 < res["reference"]["contact_frac"] < 1 and res["reference"]["jerk_m_s3"] > 0
     r = run("evaluate", out, "--reference", d / "data", "--library", lib)
-    assert "foot sliding" in r.stdout and "convae space" in r.stdout
+    for label in ("contact share", "skate speed (cm/s)", "contacts >10 cm/s",
+                  "slowest-foot speed (cm/s)", "bone length CV max (%)", "jerk (m/s^3)",
+                  "diversity (cm)", "convae space", "../shared/eval"):
+        assert label in r.stdout, label
+    row = next(x for x in r.stdout.splitlines() if x.startswith("skate speed"))
+    assert row.split()[-2] == f"{res['generated']['skate_speed_cm_s']:.2f}"
+    h = run("evaluate", "--help").stdout
+    assert "2nd percentile" in h and "50 cm/s" in h and "30^3" in h
 
 
 def test_segment_prints_primitives(workdir):

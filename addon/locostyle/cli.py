@@ -9,7 +9,7 @@ Commands (other tools rely on these names):
              [--path "x,z x,z ..."] [--positions]
   info       LIB
   segment    FILE.bvh
-  evaluate   DIR --reference FILES...
+  evaluate   DIR --reference FILES... [--library LIB] [--json]
 
 Exit codes: 0 success, 1 an error (the message names the file or value), 2 bad
 arguments (argparse), 130 cancelled with Ctrl-C (a library being written is left as
@@ -80,6 +80,37 @@ class _ProgressPrinter:
         return False
 
 
+EVALUATE_FIGURES = """\
+figures (the definitions of ../shared/eval/metrics.py, re-implemented in locostyle):
+  Each file is read with locostyle's BVH reader, mapped onto the 21 canonical joints,
+  converted to centimetres, Y up, and resampled to 30 fps. The foot joints Foot_L, Toes_L,
+  Foot_R and Toes_R are tested each on its own: a joint is in contact when it is less than
+  3 cm above its own floor (the 2nd percentile of its height over the clip) and its
+  horizontal speed (central difference) is below 50 cm/s.
+  contact share       fraction of foot-joint frames in contact (real walks ~0.5, runs ~0.25)
+  skate speed         mean horizontal speed of the joints in contact, cm/s (walks ~9, runs ~15)
+  contacts >10 cm/s   fraction of contact frames sliding faster than 10 cm/s (walks ~0.3)
+  slowest-foot speed  mean over frames of the slowest foot joint's speed, cm/s; no contact
+                      test, so it also catches a foot sliding faster than 50 cm/s (walks ~5)
+  bone length CV      per bone, std / mean of its length over frames, %; the max over the
+                      20 bones per file, averaged over files (~0 for a rotation-only BVH)
+  jerk                mean joint jerk magnitude (third difference x 30^3), m/s^3, over all
+                      joints and frames (real walks ~130; depends on style and speed)
+  diversity           mean pairwise RMS distance of instances of the same primitive, cm
+  Gram distance       relative Frobenius distance of the mean Gram matrices, generated from
+                      reference (the library's conv features with --library, else frames)
+  A set pools the contact figures over all its contact frames and the slowest-foot speed
+  and jerk over all its frames (as ../shared/eval does).
+"""
+
+PHYSICAL_ROWS = (("contact_frac", "contact share", "{:12.3f}"),
+                 ("skate_speed_cm_s", "skate speed (cm/s)", "{:12.2f}"),
+                 ("skate_frac", "contacts >10 cm/s", "{:12.3f}"),
+                 ("anchor_speed_cm_s", "slowest-foot speed (cm/s)", "{:12.2f}"),
+                 ("bone_cv_max_pct", "bone length CV max (%)", "{:12.4f}"),
+                 ("jerk_m_s3", "jerk (m/s^3)", "{:12.1f}"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python3 -m locostyle",
@@ -130,7 +161,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("sample", help="generate walks as BVH files",
                        description="Generate K motions of a style: a walk through the motion "
-                                   "graph from standing to standing (N steps or along a path).")
+                                   "graph from standing to standing (N steps or along a path). "
+                                   "Each BVH file written is read back and measured as "
+                                   "../shared/eval defines it (see 'evaluate --help'): contact = "
+                                   "share of foot-joint frames in contact, skate = mean speed of "
+                                   "the joints in contact (cm/s), jerk = mean joint jerk (m/s^3); "
+                                   "then the BVH fit error (the file's joints against the "
+                                   "generated ones).")
     s.add_argument("library", metavar="LIB")
     s.add_argument("--style", default="neutral", help="style name (default neutral)")
     s.add_argument("--steps", type=_positive_int, default=10,
@@ -160,14 +197,19 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--json", action="store_true", help="print JSON")
 
     e = sub.add_parser("evaluate", help="measure generated motion against reference motion",
-                       description="Foot sliding, bone-length consistency, diversity and Gram "
-                                   "style distance of the BVH files in DIR against reference files.")
+                       description="Physical figures of the BVH files in DIR and of the "
+                                   "reference files, with the\ndefinitions of the independent "
+                                   "evaluator (../shared/eval/metrics.py), then the\nprimitive "
+                                   "diversity and the Gram style distance. A table, or JSON "
+                                   "with --json.",
+                       epilog=EVALUATE_FIGURES, formatter_class=argparse.RawDescriptionHelpFormatter)
     e.add_argument("dir", metavar="DIR", help="folder (or file) of generated BVH")
     e.add_argument("--reference", nargs="+", required=True, metavar="FILE",
                    help="reference BVH files or folders")
     e.add_argument("--library", metavar="LIB", help="measure the Gram distance in this "
                                                     "library's feature space")
-    e.add_argument("--action", default="walk", choices=["walk", "run"])
+    e.add_argument("--action", default="walk", choices=["walk", "run"],
+                   help="action used to segment primitives for the diversity (default walk)")
     e.add_argument("--json", action="store_true", help="print JSON")
     return p
 
@@ -230,7 +272,7 @@ def cmd_add_style(args) -> int:
 def cmd_sample(args) -> int:
     import numpy as np
 
-    from . import bvh, export, synthesis
+    from . import bvh, evaluate, export, synthesis
     from .library import Library
     lib = Library.load(args.library)
     lib.check_style(args.style)
@@ -251,11 +293,12 @@ def cmd_sample(args) -> int:
                      joint_names=np.array(lib.skeleton.joint_names),
                      primitives=np.array([p[0] for p in g.primitives]),
                      primitive_frames=np.array([[p[1], p[2]] for p in g.primitives], dtype=np.int32))
+        fig = evaluate.measure_bvh(stem + ".bvh")   # the file as written, read back
         extra = f", path error {g.path_error:.3f} m" if g.path_error is not None else ""
         print(f"{stem}.bvh: {g.n_frames} frames ({g.n_frames * g.frame_time:.1f} s), "
-              f"{len(g.primitives)} steps, foot sliding {100 * g.sliding_before:.1f} -> "
-              f"{100 * g.sliding_after:.1f} cm/s, BVH fit error mean {100 * rep['mean_m']:.2f} cm"
-              f" max {100 * rep['max_m']:.2f} cm{extra}")
+              f"{len(g.primitives)} steps; contact {fig['contact_frac']:.2f}, skate "
+              f"{fig['skate_speed_cm_s']:.1f} cm/s, jerk {fig['jerk_m_s3']:.0f} m/s^3; BVH fit "
+              f"error mean {100 * rep['mean_m']:.2f} cm max {100 * rep['max_m']:.2f} cm{extra}")
     print(f"wrote {args.count} motion(s) to {args.out} in {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -342,16 +385,19 @@ def cmd_evaluate(args) -> int:
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
-    print(f"{'':24s}{'generated':>12s}{'reference':>12s}")
-    for key, label in (("motions", "motions"), ("frames", "frames"),
-                       ("foot_sliding_cm_s", "foot sliding (cm/s)"),
-                       ("bone_length_std_cm", "bone length std (cm)"),
-                       ("diversity_cm", "diversity (cm)")):
-        a, b = res["generated"][key], res["reference"][key]
-        fmt = "{:12d}" if isinstance(a, int) else "{:12.2f}"
-        print(f"{label:24s}" + fmt.format(a) + fmt.format(b))
+    g, r = res["generated"], res["reference"]
+    print(f"{'':28s}{'generated':>12s}{'reference':>12s}")
+    print(f"{'motions':28s}{g['motions']:12d}{r['motions']:12d}")
+    print(f"{'seconds':28s}{g['seconds']:12.1f}{r['seconds']:12.1f}")
+    for key, label, fmt in PHYSICAL_ROWS:
+        print(f"{label:28s}" + fmt.format(g[key]) + fmt.format(r[key]))
+    print(f"{'diversity (cm)':28s}{g['diversity_cm']:12.2f}{r['diversity_cm']:12.2f}")
     print(f"Gram style distance (generated vs reference, {res['gram_space']} space): "
           f"{res['gram_distance']:.3f}")
+    if g["contact_frac"] < 0.5 * r["contact_frac"]:
+        print("note: few contacts in the generated motion (feet sliding faster than 50 cm/s no "
+              "longer count): read the slowest-foot speed")
+    print("figures as ../shared/eval defines them (30 fps, contacts per foot joint; see --help)")
     return 0
 
 
