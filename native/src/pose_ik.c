@@ -1,11 +1,15 @@
 /* pose_ik.c - analytic two-bone leg IK on joint positions (foot pinning).
  * The hip stays, the ankle goes to the (blended) target, the knee is placed
  * in the plane spanned by hip->target and the current knee (the pole) so that
- * both bone lengths hold; the toe follows the ankle rigidly. */
+ * both bone lengths hold; the toe follows the ankle rigidly. A target beyond 96 % of
+ * the leg's length is reached softly (the leg never snaps straight). */
 #include "ls_pose.h"
 
 #include <math.h>
 #include <string.h>
+
+#define LS_IK_SOFT 0.96
+#define LS_IK_LIMIT 0.995
 
 static double dot3(const double a[3], const double b[3]) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 
@@ -59,7 +63,14 @@ int ls_pose_leg_ik(float *positions, int n_frames, int n_joints, const int chain
         } else {
             for (int k = 0; k < 3; k++) e[k] = d[k] / dist;
         }
-        double dc = dist < dmin ? dmin : dist > dmax ? dmax : dist;
+        /* soft reach: beyond LS_IK_SOFT of the leg's length the reach saturates smoothly
+         * (tanh, slope 1 where it starts) towards LS_IK_LIMIT of it, instead of a hard
+         * clamp at full stretch, where the knee's offset sqrt(a^2 - x^2) has an infinite
+         * derivative and the knee pops */
+        double d0 = LS_IK_SOFT * (a + b), d1 = LS_IK_LIMIT * (a + b);
+        double dc = dist;
+        if (dc > d0 && d1 > d0) dc = d0 + (d1 - d0) * tanh((dc - d0) / (d1 - d0));
+        dc = dc < dmin ? dmin : dc > dmax ? dmax : dc;
         /* pole: the current knee's offset from the hip->target line */
         double q[3] = {kn[0] - h[0], kn[1] - h[1], kn[2] - h[2]};
         double qe = dot3(q, e);

@@ -181,6 +181,26 @@ static void test_leg_ik_reaches_target_and_keeps_lengths(void)
     CHECK(ls_pose_leg_ik(p, 1, 4, chain, far_t, NULL, (float)a, (float)b, &err) == LS_OK);
     CHECK_NEAR(dist3(p, p + 3), a, 1e-5);
     CHECK_NEAR(dist3(p + 3, p + 6), b, 1e-5);
+    /* soft reach: as the target moves away through full stretch, the ankle's distance
+     * from the hip grows monotonically and without a kink, and never exceeds the leg */
+    {
+        double prev = 0, prev_step = -1;
+        for (int i = 0; i <= 200; i++) {
+            float q[12] = {0, 1, 0, 0, 0.6f, 0.05f, 0, 0.2f, 0, 0, 0.15f, 0.1f};
+            double la = dist3(q, q + 3), lb = dist3(q + 3, q + 6);
+            float tg[3] = {0, (float)(1.0 - (0.8 + 0.002 * i) * (la + lb)), 0};
+            CHECK(ls_pose_leg_ik(q, 1, 4, chain, tg, NULL, (float)la, (float)lb, &err) == LS_OK);
+            double d = dist3(q, q + 6);
+            CHECK(d <= la + lb + 1e-6);
+            if (i > 0) {
+                double step = d - prev;
+                CHECK(step >= -1e-7);
+                if (prev_step >= 0) CHECK(step <= prev_step + 1e-5); /* slope never jumps up */
+                prev_step = step;
+            }
+            prev = d;
+        }
+    }
     int badchain[4] = {0, 0, 2, 3};
     CHECK(ls_pose_leg_ik(p, 1, 4, badchain, t, NULL, (float)a, (float)b, &err) == LS_ERR_VALUE);
 }
