@@ -52,13 +52,22 @@ def planted_mask(positions: np.ndarray, frame_time: float, primitives=None,
     return pl
 
 
+def _smooth(t: float) -> float:
+    """Smoothstep 3t^2 - 2t^3: a ramp whose slope is zero at both ends (a linear ramp
+    kinks the ankle's path where the pin starts and ends)."""
+    return t * t * (3.0 - 2.0 * t)
+
+
 def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: int = DEFAULT_RAMP,
                 toe: Optional[int] = None, heel_lift: float = 0.02) -> Tuple[np.ndarray, np.ndarray]:
     """Ankle targets (F, 3) and blend weights (F,) for one foot: during each planted
     interval the ankle holds its ground position until the heel lifts (ankle more than
     heel_lift above its lowest point in the interval), then the toe holds its position
     and the ankle follows the generated foot orientation around it; heights stay as
-    generated; weights ramp in and out over `ramp` frames."""
+    generated; around the interval the pin's offset (anchor minus generated ankle at the
+    interval's first / last frame) is carried along the generated foot's own motion and
+    fades over `ramp` frames (smoothstep weights), so the foot leaves and meets the
+    ground with its own velocity instead of being pulled towards a fixed point."""
     F = positions.shape[0]
     targets = positions[:, ankle].astype(np.float64).copy()
     weights = np.zeros(F)
@@ -82,10 +91,12 @@ def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: in
         for f in range(lo, hi):
             if start <= f < end:
                 wf, t = 1.0, xz[f - start]
-            elif f < start:
-                wf, t = 1.0 - (start - f) / (ramp + 1.0), xz[0]
-            else:
-                wf, t = 1.0 - (f - end + 1) / (ramp + 1.0), xz[-1]
+            elif f < start:   # the pin's offset at its first frame, fading out before it
+                wf = _smooth(1.0 - (start - f) / (ramp + 1.0))
+                t = positions[f, ankle, [0, 2]] + (xz[0] - ank[0, [0, 2]])
+            else:             # ... and after its last frame: the foot keeps its own motion
+                wf = _smooth(1.0 - (f - end + 1) / (ramp + 1.0))
+                t = positions[f, ankle, [0, 2]] + (xz[-1] - ank[-1, [0, 2]])
             if wf > weights[f]:
                 weights[f] = wf
                 targets[f, 0], targets[f, 2] = t
