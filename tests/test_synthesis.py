@@ -96,11 +96,18 @@ def test_stitch_blends_the_seam():
     b = np.ones((8, 66), np.float32)
     out, spans = stitching.stitch([a, b], blend=4)
     assert out.shape == (17, 66) and spans == [(0, 10), (9, 8)]
-    # no jump in pose at the seam; it converges to clip b after the blend
-    assert np.abs(out[10, :63] - out[9, :63]).max() <= 0.21
-    np.testing.assert_allclose(out[14:, :63], 1.0)
-    # the interval after the seam takes clip b's velocities
-    np.testing.assert_allclose(out[9, 63:], 1.0)
+    # the seam frame is the mean of the two; pose and velocities change in small steps
+    np.testing.assert_allclose(out[9], 0.5)
+    assert np.abs(np.diff(out, axis=0)).max() <= 0.16
+    # clip a before the blend, clip b after it
+    np.testing.assert_allclose(out[:5], 0.0)
+    np.testing.assert_allclose(out[14:], 1.0)
+    # the steps are smooth: no kink at the blend's ends (second differences small)
+    assert np.abs(np.diff(out[:, 0], 2)).max() <= 0.1
+    # blend=0: plain concatenation, the interval after the seam takes clip b's velocities
+    out0, _ = stitching.stitch([a, b], blend=0)
+    np.testing.assert_allclose(out0[9, 63:], 1.0)
+    np.testing.assert_allclose(out0[9, :63], 0.0)
 
 
 def test_integrate_root_matches_features_to_positions(lib):

@@ -4,10 +4,9 @@ Every primitive clip is body-local (its pose channels) plus root velocities, so 
 "starts where the last one ended" simply by continuing the integration of the root
 velocities: the clips are concatenated in feature space and integrated once
 (``features.features_to_positions``) from the start position and heading. The seam
-frame is shared: clip k's first frame replaces clip k-1's last frame only in its
-velocity channels (the interval that follows it belongs to clip k), and the pose
-jump at the seam is spread over the next ``blend`` frames of clip k (the offset
-between the two poses decays linearly to zero), so joints do not jump.
+frame is shared: clip k-1's last frame and clip k's first frame become their mean,
+and the pose and velocity jump at the seam is spread over ``blend`` frames on both sides
+(raised cosine), so neither joints nor the root jump or kink.
 
 ``integrate_root`` integrates root trajectories of many candidate clips at once
 (used to choose the candidate that best follows a path).
@@ -20,11 +19,23 @@ import numpy as np
 
 from .features import TURN_VELOCITY, VELOCITY_X, VELOCITY_Z
 
-DEFAULT_BLEND = 6  # frames (0.2 s at 30 fps)
+DEFAULT_BLEND = 10  # frames on each side of a seam (0.33 s at 30 fps)
+
+
+def _fade(n: int) -> np.ndarray:
+    """n weights falling smoothly from 1 (at the seam) towards 0 (raised cosine)."""
+    k = np.arange(n, dtype=np.float64)
+    return (0.5 * (1.0 + np.cos(np.pi * k / n))).astype(np.float32)
 
 
 def stitch(clips: Sequence[np.ndarray], blend: int = DEFAULT_BLEND) -> Tuple[np.ndarray, List[Tuple[int, int]]]:
     """Concatenate (n_k, 66) feature clips into (F, 66) with seam blending.
+
+    At each seam the last frame of clip k-1 and the first frame of clip k become one
+    frame, their mean; the difference between them (pose and the three root velocities)
+    is spread over ``blend`` frames on each side with a raised-cosine weight, half on
+    each side, so poses and velocities are continuous and change smoothly (a one-sided
+    linear ramp left a kink in every joint's velocity: jerk near seams twice the rest).
     Returns the features and (start_frame, n_frames) of each clip in the result."""
     if not clips:
         raise ValueError("stitch: no clip to join")
@@ -36,12 +47,14 @@ def stitch(clips: Sequence[np.ndarray], blend: int = DEFAULT_BLEND) -> Tuple[np.
         if c.shape[0] < 2:
             raise ValueError(f"stitch: every clip needs at least 2 frames, got {c.shape[0]}")
         prev = parts[-1]
-        prev[-1, 63:] = c[0, 63:]           # the interval after the seam belongs to clip k
-        offset = prev[-1, :63] - c[0, :63]  # pose jump at the seam
-        nb = min(blend, c.shape[0] - 1)
-        if nb > 0:
-            w = (1.0 - np.arange(1, nb + 1, dtype=np.float32) / (nb + 1))[:, None]
-            c[1:nb + 1, :63] += w * offset[None, :]
+        half = 0.5 * (prev[-1] - c[0])       # (66,) half the jump at the seam
+        nb_after = min(blend, c.shape[0] - 1)
+        nb_before = min(blend, prev.shape[0] - 1)
+        if blend > 0:
+            c[:nb_after + 1] += _fade(nb_after + 1)[:, None] * half[None]
+            prev[prev.shape[0] - nb_before - 1:] -= _fade(nb_before + 1)[::-1, None] * half[None]
+        else:
+            prev[-1, 63:] = c[0, 63:]        # the interval after the seam belongs to clip k
         parts.append(c[1:])
         spans.append((total - 1, c.shape[0]))
         total += c.shape[0] - 1
