@@ -133,10 +133,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="autoencoder epochs (default: from the preset)")
     t.add_argument("--epochs", type=_positive_int, metavar="N",
                    help="VAE epochs per primitive (default: from the preset)")
-    t.add_argument("--preset", choices=["paper", "fast", "small", "tiny"], default="paper",
-                   help="sizes and schedule: paper (Du et al. 2019), fast (paper sizes, "
-                        "a shorter schedule), small (smaller networks, a minute or two; "
-                        "the demo), tiny (seconds; for tests)")
+    t.add_argument("--preset", choices=["default", "paper", "fast", "small", "tiny"],
+                   default="default",
+                   help="sizes and schedule: default (the paper's network sizes with the "
+                        "schedule that measured best, minutes), paper (Du et al. 2019's own "
+                        "schedule: hours, under-trained on small data), fast (a shorter "
+                        "schedule), small (smaller networks, a minute or two; the demo), "
+                        "tiny (seconds; for tests)")
     t.add_argument("--threads", type=_positive_int, default=1, help="BLAS threads (default 1)")
     t.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto",
                    help="VAE products: auto (bf16 where the CPU has AVX512-BF16 and 1 thread), "
@@ -219,10 +222,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def cmd_train(args) -> int:
     from . import training
-    preset = {"paper": training.TrainSettings, "fast": training.TrainSettings.fast,
-              "small": training.TrainSettings.small,
+    preset = {"default": training.TrainSettings, "paper": training.TrainSettings.paper,
+              "fast": training.TrainSettings.fast, "small": training.TrainSettings.small,
               "tiny": training.TrainSettings.tiny}[args.preset]
-    st = preset() if args.preset == "paper" else preset()
+    st = preset()
     changes = {"threads": args.threads, "seed": args.seed, "precision": args.precision}
     if args.epochs_ae:
         changes["epochs_ae"] = args.epochs_ae

@@ -43,6 +43,15 @@ def fit_values(positions: np.ndarray, skeleton) -> np.ndarray:
     return pose.fit_rotations(positions, offsets, parents, order="ZXY")
 
 
+def rigid_positions(positions: np.ndarray, skeleton) -> np.ndarray:
+    """The positions (F, 21, 3) an exported BVH will hold: rotations fitted to the given
+    positions on the skeleton's fixed bone lengths, then forward kinematics. Synthesis
+    runs its foot clean-up on these, so the export no longer moves the cleaned feet."""
+    _, parents, offsets = _skeleton_arrays(skeleton)
+    vals = pose.fit_rotations(positions, offsets, parents, order="ZXY")
+    return pose.fk(vals, offsets, parents, order="ZXY")
+
+
 def positions_to_motion(positions: np.ndarray, skeleton, frame_time: float, units: str = "cm"):
     """A ``bvh.Motion`` whose FK follows positions (F, 21, 3) (metres, Y up)."""
     from . import bvh

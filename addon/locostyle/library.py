@@ -102,6 +102,10 @@ class StyleModel:
     target_source: Dict[str, str]   # primitive -> "instances (n)" | "whole example"
     seconds: float = 0.0
     history: Dict[str, List[float]] = field(default_factory=dict)  # primitive -> per-epoch total loss
+    #: primitive -> (n, 2 * latent) posterior (mu | logvar) of the neutral training clips
+    #: under the style's own CVAE encoder (the aggregate posterior sampling draws from);
+    #: empty for libraries written before it existed (sampling then uses the prior)
+    posteriors: Dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class Library:
@@ -185,6 +189,23 @@ class Library:
             self._vaes[key] = make_vae(self.vae_config, params)
         return self._vaes[key]
 
+    def posterior(self, primitive: str, style: str = NEUTRAL) -> Optional[np.ndarray]:
+        """(n, 2 * latent) posterior (mu | logvar) of the primitive's training clips under
+        the style's (C)VAE encoder, or None where the library does not hold it (a style
+        added by an older LocoStyle). The neutral one is computed once from the clips."""
+        key = ("posterior", primitive, style)
+        if key not in self._vaes:
+            if style != NEUTRAL:
+                self.check_style(style)
+                post = self.style_models[style].posteriors.get(primitive)
+            else:
+                p = self.primitives[primitive]
+                y = np.asarray(self.convae().encode(np.ascontiguousarray(p.clips, dtype=np.float32)))
+                mu, logvar = self.vae(primitive).encode(y.reshape(y.shape[0], -1))
+                post = np.concatenate([mu, logvar], axis=1).astype(np.float32)
+            self._vaes[key] = post
+        return self._vaes[key]
+
     def duration_model(self, primitive: str, style: str = NEUTRAL) -> DurationModel:
         if style != NEUTRAL and primitive in self.style_models[style].durations:
             return self.style_models[style].durations[primitive]
@@ -201,7 +222,7 @@ class Library:
         if style.name == NEUTRAL:
             raise ValueError("'neutral' is the library's own style and cannot be replaced")
         self.style_models[style.name] = style
-        self._vaes = {k: v for k, v in self._vaes.items() if k[1] != style.name}
+        self._vaes = {k: v for k, v in self._vaes.items() if style.name not in (k[1], k[-1])}
 
     # -- info --------------------------------------------------------------------------
     def info(self) -> dict:
@@ -245,6 +266,8 @@ class Library:
                 # sampling needs only the decoder (the parameters' tail); the encoder of a
                 # CVAE is the neutral one's
                 tensors[f"cvae/{sname}/{prim}/decoder"] = np.asarray(dec).reshape(-1)[-n_dec:]
+            for prim, post in s.posteriors.items():
+                tensors[f"cvae/{sname}/{prim}/posterior"] = np.asarray(post, dtype=np.float32)
             style_meta[sname] = {"examples": list(s.examples), "alpha": float(s.alpha),
                                  "epochs": int(s.epochs), "seconds": float(s.seconds),
                                  "primitives": sorted(s.decoders),
@@ -316,6 +339,22 @@ class Library:
                                      f"{dec.size} parameters, expected {n_dec}")
                 return dec.reshape(-1)
 
+            lat = int(meta["vae"]["latent"])
+
+            def style_posteriors(sname, prim_names):
+                out = {}
+                for prim in prim_names:
+                    t = tensors.get(f"cvae/{sname}/{prim}/posterior")
+                    if t is None:
+                        continue
+                    t = np.asarray(t, dtype=np.float32)
+                    if t.ndim != 2 or t.shape[1] != 2 * lat or not np.isfinite(t).all():
+                        raise ModelError(f"'{path}': style '{sname}', primitive '{prim}': "
+                                         f"posterior tensor of shape {t.shape}, expected "
+                                         f"(n, {2 * lat}) finite values")
+                    out[prim] = t
+                return out
+
             for sname, sm in meta["styles"].items():
                 styles[sname] = StyleModel(
                     name=sname, examples=[typed(e, str, f"style '{sname}' example")
@@ -328,6 +367,7 @@ class Library:
                     target_source=dict(typed(sm.get("target_source", {}), dict,
                                              f"style '{sname}' target_source")),
                     seconds=float(sm.get("seconds", 0.0)),
+                    posteriors=style_posteriors(sname, sm["primitives"]),
                     history={k: [float(x) for x in typed(v, list, f"style '{sname}' history")]
                              for k, v in typed(sm.get("history", {}), dict,
                                                f"style '{sname}' history").items()})

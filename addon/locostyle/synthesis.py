@@ -36,12 +36,17 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 
 from . import features
+from . import skeleton as sk
 from .footclean import clean_feet
 from .library import NEUTRAL, Library
-from .stitching import integrate_root, stitch
+from .stitching import DEFAULT_BLEND, integrate_root, stitch
 from .windows import resample
 
 DEFAULT_CANDIDATES = 300
+#: Gaussian smoothing (frames) of the stitched 66-number frames: the decoder's small
+#: errors, squeezed from the window length back to a step's real duration, become
+#: high-frequency jitter that real capture does not have
+SMOOTH_SIGMA = 0.5
 
 
 @dataclass
@@ -63,14 +68,86 @@ class GeneratedMotion:
         return int(self.positions.shape[0])
 
 
-def sample_clips(library: Library, primitive: str, style: str, n: int, seed: int) -> np.ndarray:
-    """n clips (n, window, 66) of un-normalised features sampled from a primitive's (C)VAE."""
+#: how z is drawn: "posterior" (the default) samples the aggregate posterior: a training
+#: clip's posterior N(mu_i, sigma_i^2), i uniform, with sigma scaled by Z_TEMPERATURE;
+#: "prior" is the paper's z ~ N(0, I), which measured off the data (docs/quality.md)
+Z_MODES = ("posterior", "prior")
+DEFAULT_Z = "posterior"
+Z_TEMPERATURE = 1.0
+
+
+#: spread (log-seconds) of a step's duration around the duration of the training
+#: instance whose posterior it was drawn from
+DURATION_JITTER = 0.03
+
+
+def sample_latents(library: Library, primitive: str, style: str, n: int,
+                   rng: np.random.Generator, z: str = DEFAULT_Z,
+                   temperature: Optional[float] = None, indices: Optional[np.ndarray] = None
+                   ) -> Tuple[Optional[np.ndarray], Optional[np.ndarray]]:
+    """((n, latent) latents, (n,) indices of the training instances they were drawn
+    around: uniform, or ``indices``) for a primitive's (C)VAE decoder; (None, None) for
+    the prior (decoded by the C sampler from its own seed) or where the library holds no
+    posterior."""
+    if z not in Z_MODES:
+        raise ValueError(f"z must be one of {Z_MODES}, got {z!r}")
+    if z == "prior":
+        return None, None
+    post = library.posterior(primitive, style)
+    if post is None or len(post) == 0:
+        return None, None
+    temperature = Z_TEMPERATURE if temperature is None else temperature
+    lat = post.shape[1] // 2
+    i = rng.integers(0, post.shape[0], size=int(n)) if indices is None else \
+        np.asarray(indices, dtype=np.int64) % post.shape[0]
+    mu, logvar = post[i, :lat].astype(np.float64), post[i, lat:].astype(np.float64)
+    eps = rng.standard_normal((int(n), lat))
+    return (mu + float(temperature) * np.exp(0.5 * logvar) * eps).astype(np.float32), i
+
+
+def _decode(library: Library, primitive: str, style: str, n: int, seed: int,
+            lat: Optional[np.ndarray]) -> np.ndarray:
     vae = library.vae(primitive, style)
-    x = np.asarray(vae.sample(int(n), int(seed) & 0x7FFFFFFFFFFFFFFF), dtype=np.float32)
+    if lat is None:
+        x = np.asarray(vae.sample(int(n), seed), dtype=np.float32)
+    else:
+        x = np.asarray(vae.decode(lat), dtype=np.float32)
     c = library.convae_config
     y = np.ascontiguousarray(x.reshape(n, c["window"] // 2, c["filters"]))
     clips = np.asarray(library.convae().decode(y), dtype=np.float32).reshape(n, c["window"], c["channels"])
     return library.denormalise(clips)
+
+
+def sample_clips(library: Library, primitive: str, style: str, n: int, seed: int,
+                 z: str = DEFAULT_Z) -> np.ndarray:
+    """n clips (n, window, 66) of un-normalised features sampled from a primitive's (C)VAE
+    (latents drawn as ``z`` says: ``sample_latents``)."""
+    return sample_steps(library, primitive, style, n, seed, z=z)[0]
+
+
+def sample_steps(library: Library, primitive: str, style: str, n: int, seed: int,
+                 rng: Optional[np.random.Generator] = None, z: str = DEFAULT_Z,
+                 indices: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
+    """n steps of a primitive: clips (n, window, 66) and durations (n,) in seconds.
+    With posterior latents each step keeps the timing of the training instance it was
+    drawn around (shifted by the style's mean log-duration ratio, ``DURATION_JITTER``
+    spread): a step's pose and its cadence belong together (an independent duration made
+    strides and speeds that do not match). With the prior the duration model is sampled."""
+    seed = int(seed) & 0x7FFFFFFFFFFFFFFF
+    zrng = np.random.default_rng(seed)
+    rng = rng if rng is not None else zrng
+    lat, idx = sample_latents(library, primitive, style, n, zrng, z, indices=indices)
+    clips = _decode(library, primitive, style, n, seed, lat)
+    model = library.duration_model(primitive, style)
+    if idx is None:
+        return clips, model.sample(int(n), rng)
+    prim = library.primitives[primitive]
+    base = np.asarray(prim.durations, dtype=np.float64)
+    if len(base) != len(library.posterior(primitive, style)):
+        return clips, model.sample(int(n), rng)
+    shift = model.mean - prim.duration.mean
+    d = base[idx] * np.exp(shift + DURATION_JITTER * rng.standard_normal(int(n)))
+    return clips, np.clip(d, model.lo, model.hi)
 
 
 _FOOT = {0: (15, 16), 1: (19, 20)}  # stance side -> (Foot, Toes) joints (left 0, right 1)
@@ -103,6 +180,49 @@ def consistent_velocities(clips: np.ndarray, durations: np.ndarray, primitive: s
     scale = np.where(denom > 1e-8, (need * end).sum(1) / np.maximum(denom, 1e-8), 1.0)
     scale = np.clip(scale, limits[0], limits[1])
     out[:, :, 63:66] *= scale[:, None, None].astype(np.float32)
+    return out
+
+
+#: without a path, each step's training instance is chosen among this many drawn at random
+#: as the one that keeps the walk closest to a straight line ahead (turning steps learned
+#: from turning capture otherwise add up to a random meander)
+STRAIGHT_CANDIDATES = 16
+#: ... and the step's own turning (radians) counts this much in that choice
+STRAIGHT_TURN_WEIGHT = 2.0
+
+
+def instance_geometry(library: Library, primitive: str) -> Tuple[np.ndarray, np.ndarray]:
+    """(end displacement (n, 2) in the step's start frame, heading change (n,)) of each
+    training instance of a primitive (cached on the library)."""
+    key = ("geometry", primitive, NEUTRAL)
+    cache = library._vaes
+    if key not in cache:
+        p = library.primitives[primitive]
+        _, end, head = integrate_root(library.denormalise(p.clips), p.durations, (0.0, 0.0), 0.0)
+        cache[key] = (end, head)
+    return cache[key]
+
+
+def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Generator,
+                     k: int = STRAIGHT_CANDIDATES, heading: float = 0.0) -> List[int]:
+    """Per step of `walk`, the training instance (of k drawn) whose root motion keeps the
+    walk nearest the straight line ahead (lateral offset in metres + heading error in
+    radians), planned step by step from the instances' own displacements."""
+    pos, head = np.zeros(2), float(heading)
+    ahead = np.array([math.sin(heading), math.cos(heading)])
+    out = []
+    for name in walk:
+        end, dh = instance_geometry(library, name)
+        cand = rng.integers(0, len(dh), size=int(k))
+        c, s_ = math.cos(head), math.sin(head)
+        e = end[cand]
+        new = pos[None] + np.stack([e[:, 0] * c + e[:, 1] * s_, -e[:, 0] * s_ + e[:, 1] * c], 1)
+        nh = head + dh[cand]
+        lateral = np.abs(new[:, 0] * ahead[1] - new[:, 1] * ahead[0])
+        cost = lateral + np.abs(_wrap(nh - heading)) + STRAIGHT_TURN_WEIGHT * np.abs(dh[cand])
+        j = int(np.argmin(cost))
+        out.append(int(cand[j]))
+        pos, head = new[j], float(nh[j])
     return out
 
 
@@ -173,7 +293,7 @@ STRIDE_SAMPLES = 64  # samples per primitive to estimate a style's stride along 
 
 
 def style_strides(library: Library, action: str, style: str = NEUTRAL, consistent: bool = False,
-                  n: int = STRIDE_SAMPLES, seed: int = 0) -> dict:
+                  n: int = STRIDE_SAMPLES, seed: int = 0, z: str = DEFAULT_Z) -> dict:
     """Median root displacement (m) of each primitive as sampled for `style`: n clips from
     its (C)VAE played over durations from the style's duration model (with
     ``consistent_velocities`` when `consistent`), the way ``generate_motion`` makes them.
@@ -181,8 +301,7 @@ def style_strides(library: Library, action: str, style: str = NEUTRAL, consisten
     rng = np.random.default_rng([int(seed) & 0x7FFFFFFF, 0x5717])
     out = {}
     for k, name in enumerate(library.primitive_names(action)):
-        clips = sample_clips(library, name, style, n, int(rng.integers(0, 2**62)))
-        d = library.duration_model(name, style).sample(n, rng)
+        clips, d = sample_steps(library, name, style, n, int(rng.integers(0, 2**62)), rng, z)
         if consistent:
             clips = consistent_velocities(clips, d, name)
         _, end, _ = integrate_root(clips, d, (0.0, 0.0), 0.0)
@@ -221,7 +340,9 @@ def steps_for_path(library: Library, action: str, length: float, style: Optional
 
 def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, seed: int = 0,
                     path=None, action: str = "walk", candidates: Optional[int] = None,
-                    clean: bool = True, blend: int = 6, consistent: bool = False) -> GeneratedMotion:
+                    clean: bool = True, blend: int = DEFAULT_BLEND, consistent: bool = False,
+                    z: str = DEFAULT_Z, rigid: bool = True, straight: bool = True,
+                    smooth: Optional[float] = None) -> GeneratedMotion:
     """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres."""
     t0 = time.perf_counter()
     library.check_style(style)
@@ -231,7 +352,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     poly = None
     if path is not None:
         poly = Polyline(path_polyline(path))
-        strides = style_strides(library, action, style, consistent=consistent, seed=seed)
+        strides = style_strides(library, action, style, consistent=consistent, seed=seed, z=z)
         steps = steps_for_path(library, action, poly.length, strides=strides)
         _, end_stride, steady_stride = _stride_summary(graph, strides)
         start_pos, start_heading = poly.p[0].copy(), poly.point(0.0)[1]
@@ -247,14 +368,19 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     chosen: List[np.ndarray] = []
     durations: List[float] = []
     if poly is None and n_cand == 1:
-        # one batched sample call per primitive
+        # one batched sample call per primitive; with posterior latents each step's
+        # training instance is chosen to keep the walk straight ahead
+        picks = None
+        if z != "prior" and straight:
+            picks = straight_indices(library, walk, rng, heading=float(start_heading))
         order = {}
         for i, name in enumerate(walk):
             order.setdefault(name, []).append(i)
         clips = [None] * len(walk)
         for k, (name, idx) in enumerate(sorted(order.items())):
-            batch = sample_clips(library, name, style, len(idx), int(seeds[k]))
-            d = library.duration_model(name, style).sample(len(idx), rng)
+            sel = None if picks is None else np.array([picks[i] for i in idx])
+            batch, d = sample_steps(library, name, style, len(idx), int(seeds[k]), rng, z,
+                                    indices=sel)
             if consistent:
                 batch = consistent_velocities(batch, d, name)
             for j, i in enumerate(idx):
@@ -278,8 +404,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                     walk[i:i] = [a, b]
                     seeds = np.concatenate([seeds, rng.integers(0, 2**62, size=2)])
             name = walk[i]
-            batch = sample_clips(library, name, style, n_cand, int(seeds[i]))
-            d = library.duration_model(name, style).sample(n_cand, rng)
+            batch, d = sample_steps(library, name, style, n_cand, int(seeds[i]), rng, z)
             if consistent:
                 batch = consistent_velocities(batch, d, name)
             _, ends, heads = integrate_root(batch, d, pos, head)
@@ -300,12 +425,22 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
 
     resampled = [resample(c, _clip_frames(d, ft)) for c, d in zip(chosen, durations)]
     feats, spans = stitch(resampled, blend=blend)
+    sigma = SMOOTH_SIGMA if smooth is None else float(smooth)
+    if sigma > 0:
+        feats = features.gaussian_smooth_numpy(feats, sigma).astype(np.float32)
     positions = features.features_to_positions(feats, ft, start_position=tuple(start_pos),
                                                start_heading=float(start_heading))
     before = after = float("nan")
     prims = [(n, s, c) for n, (s, c) in zip(walk, spans)]
+    bones = None
+    if rigid and list(library.skeleton.joint_names) == list(sk.CANONICAL_JOINTS):
+        # onto the skeleton's fixed bone lengths first (what the BVH export and the bake
+        # hold), so that the foot clean-up below is the last word on the feet
+        from .export import rigid_positions
+        positions = rigid_positions(positions, library.skeleton)
+        bones = library.skeleton.bone_lengths()
     if clean and positions.shape[0] > 3:
-        positions, stats = clean_feet(positions, ft, primitives=prims)
+        positions, stats = clean_feet(positions, ft, bone_lengths=bones, primitives=prims)
         before, after = stats["sliding_before"], stats["sliding_after"]
     out = GeneratedMotion(positions=positions, frame_time=ft, primitives=prims, style=style,
                           features=feats, durations=durations, sliding_before=before,

@@ -67,7 +67,15 @@ class TrainSettings:
     epochs_style: int = 40
     lr_style: float = 1e-4
     prior_samples: int = 16
-    min_instances: int = 1
+    #: a primitive with fewer instances (mirrored twins included) is left out of the
+    #: library and its graph: the shared capture holds one start from standing and one
+    #: stop in 76 normal walks, and a model of one clip replays it (a stop that turned
+    #: 147 degrees ended every walk); walks then begin and end on steady steps
+    min_instances: int = 4
+    #: train the autoencoder on the resampled primitive instances too (not only windows)
+    ae_steps: bool = True
+    #: the autoencoder's last epochs at a fifth of lr_ae (0: none)
+    epochs_ae_anneal: int = 0
     mirror_below: int = 20
     threads: int = 1
     seed: int = 0
@@ -76,11 +84,19 @@ class TrainSettings:
     precision: str = "auto"
 
     @classmethod
+    def paper(cls, **overrides) -> "TrainSettings":
+        """The paper's own schedule (Du et al. 2019): ConvAE 300 epochs at lr 1e-5, VAE 300
+        epochs at lr 1e-4, alpha 200 (hours here, and under-trained on small data)."""
+        base = cls(epochs_ae=300, batch_ae=32, lr_ae=1e-5, epochs_vae=300, lr_vae=1e-4,
+                   alpha=200.0, epochs_style=40, lr_style=1e-4, prior_samples=16, ae_steps=False)
+        return replace(base, **overrides)
+
+    @classmethod
     def tiny(cls, **overrides) -> "TrainSettings":
         """Small sizes that train a usable-but-rough library in seconds (tests)."""
         base = cls(filters=16, kernel=5, epochs_ae=4, batch_ae=16, lr_ae=1e-3, hidden=(32, 16),
                    latent=4, epochs_vae=8, batch_vae=16, lr_vae=1e-3, epochs_style=3,
-                   lr_style=1e-3, alpha=1.0)
+                   lr_style=1e-3, alpha=1.0, min_instances=1)
         return replace(base, **overrides)
 
     @classmethod
@@ -335,7 +351,7 @@ def train_library(files: Sequence, out_path, action: str = "walk",
 
     st = settings or TrainSettings()
     t_start = time.perf_counter()
-    prog = Progress(progress, {"load": 1.0, "autoencoder": 6.0, "segment": 0.5, "vae": 6.0,
+    prog = Progress(progress, {"load": 1.0, "segment": 0.5, "autoencoder": 6.0, "vae": 6.0,
                                "save": 0.2})
     prog.begin("load")
     if motions is None:
@@ -356,14 +372,6 @@ def train_library(files: Sequence, out_path, action: str = "walk",
     mean, std = norm_stats(all_frames)
     windows = np.concatenate([make_windows((m.features - mean) / std, st.window, st.hop)
                               for m in motions]).astype(np.float32)
-
-    prog.begin("autoencoder")
-    convae = nn.ConvAE(channels=features.N_CHANNELS, filters=st.filters, kernel=st.kernel,
-                       window=st.window, dropout=st.dropout, seed=st.seed)
-    ae_hist = _train_model(convae, windows, prog, "autoencoder", epochs=st.epochs_ae,
-                           batch_size=st.batch_ae, learning_rate=st.lr_ae, seed=st.seed,
-                           threads=st.threads, **({"l1": st.l1_ae} if st.l1_ae else {}))
-    prog.end("autoencoder")
 
     prog.begin("segment")
     sequences, clips, durations = [], {}, {}
@@ -399,6 +407,34 @@ def train_library(files: Sequence, out_path, action: str = "walk",
                          + (f" (failures: {failed[:3]})" if failed else ""))
     graph = MotionGraph.from_sequences(action, [[n for n in s if n in usable] for s in sequences])
     prog.end("segment")
+
+    # the autoencoder learns the representation it is used on: the real-time windows AND
+    # every primitive instance as the VAEs and synthesis see it (resampled to the window
+    # length, mirrored twins included); trained on windows alone it reconstructs the
+    # stretched steps 3x worse and synthesis turns that error into jitter
+    # (docs/quality.md, bench/RESULTS.md quality ladder)
+    ae_data = windows
+    if st.ae_steps:
+        step_clips = [((np.stack(clips[n]) - mean) / std).astype(np.float32) for n in usable]
+        ae_data = np.concatenate([windows] + step_clips).astype(np.float32)
+    prog.begin("autoencoder")
+    convae = nn.ConvAE(channels=features.N_CHANNELS, filters=st.filters, kernel=st.kernel,
+                       window=st.window, dropout=st.dropout, seed=st.seed)
+    # the last epochs_ae_anneal epochs run at a fifth of the learning rate (a second call:
+    # the weights carry over, Adam's moments start afresh)
+    n_anneal = min(max(int(st.epochs_ae_anneal), 0), st.epochs_ae - 1)
+    l1 = {"l1": st.l1_ae} if st.l1_ae else {}
+    sub = _SubProgress(prog, "autoencoder", 0.0, (st.epochs_ae - n_anneal) / st.epochs_ae, "")
+    ae_hist = _train_model(convae, ae_data, sub, "autoencoder", epochs=st.epochs_ae - n_anneal,
+                           batch_size=st.batch_ae, learning_rate=st.lr_ae, seed=st.seed,
+                           threads=st.threads, **l1)
+    if n_anneal > 0:
+        sub = _SubProgress(prog, "autoencoder", 1.0 - n_anneal / st.epochs_ae,
+                           n_anneal / st.epochs_ae, "annealing")
+        ae_hist = np.concatenate([ae_hist, _train_model(
+            convae, ae_data, sub, "autoencoder", epochs=n_anneal, batch_size=st.batch_ae,
+            learning_rate=st.lr_ae * 0.2, seed=st.seed + 7, threads=st.threads, **l1)])
+    prog.end("autoencoder")
 
     prog.begin("vae")
     vae_config = {"input_dim": (st.window // 2) * st.filters, "hidden": list(st.hidden),
@@ -575,6 +611,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     total = float(sum(sizes.values())) or 1.0
     done = 0.0
     params = {}
+    posteriors: Dict[str, np.ndarray] = {}
     histories: Dict[str, List[float]] = {}
     convae = lib.convae()
     for k, p in enumerate(prims):
@@ -588,6 +625,8 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
                             threads=st.threads, style=target, precision=st.precision)
         histories[p] = [float(h) for h in np.asarray(hist).reshape(len(hist), -1)[:, 0]]
         params[p] = np.array(vae.params, dtype=np.float32, copy=True)
+        mu, logvar = vae.encode(x)
+        posteriors[p] = np.concatenate([mu, logvar], axis=1).astype(np.float32)
         done += sizes[p]
     prog.end("cvae")
 
@@ -596,7 +635,8 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
                              alpha=alpha, epochs=epochs,
                              decoders={p: v[-vae_decoder_size(lib.vae_config):] for p, v in params.items()},
                              durations=style_durations(lib, action, durs), target_source=sources,
-                             seconds=time.perf_counter() - t_start, history=histories))
+                             seconds=time.perf_counter() - t_start, history=histories,
+                             posteriors=posteriors))
     lib.save(library_path)
     try:
         prog.end("save")

@@ -187,7 +187,8 @@ class LOCOSTYLE_OT_library_new(bpy.types.Operator, ExportHelper):
 def _train_settings(settings):
     from .. import training
 
-    ts = {'PAPER': training.TrainSettings, 'FAST': training.TrainSettings.fast,
+    ts = {'DEFAULT': training.TrainSettings, 'PAPER': training.TrainSettings.paper,
+          'FAST': training.TrainSettings.fast,
           'TINY': training.TrainSettings.tiny}[settings.quality]()
     if settings.epochs > 0:
         ts.epochs_ae = ts.epochs_vae = settings.epochs

@@ -71,9 +71,12 @@ class LOCOSTYLE_PG_settings(bpy.types.PropertyGroup):
     style_examples: StringProperty(name="Examples", subtype='FILE_PATH',
                                    description="A BVH file or a folder of example clips of the new style")
     quality: EnumProperty(name="Quality", items=[
-        ('PAPER', "Paper", "The paper's network sizes and schedule (slow, best)"),
+        ('DEFAULT', "Best", "The paper's network sizes with the schedule that measured best "
+                            "(minutes)"),
+        ('PAPER', "Paper", "The paper's own schedule (hours; under-trained on small data)"),
         ('FAST', "Fast", "The paper's sizes with a shorter schedule"),
-        ('TINY', "Preview", "Tiny networks that train in seconds (rough results)")], default='FAST')
+        ('TINY', "Preview", "Tiny networks that train in seconds (rough results)")],
+        default='DEFAULT')
     epochs: IntProperty(name="Epochs", default=0, min=0, description="0 = the library's default")
     style_weight: FloatProperty(name="Style weight", default=0.0, min=0.0,
                                 description="Weight of the style loss (0 = the library's default)")
