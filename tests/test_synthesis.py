@@ -178,6 +178,10 @@ def test_evaluation_measures_on_known_inputs(lib):
     motion = export.positions_to_motion(g.positions, lib.skeleton, g.frame_time)
     rigid = motion.positions()[:, :21] * 0.01
     assert evaluate.bone_length_std_cm(rigid) < 1e-3
-    assert evaluate.bone_length_std_cm(g.positions) > evaluate.bone_length_std_cm(rigid)
+    # generated positions are put on the skeleton's bone lengths (rigid=True, the default);
+    # without that step the decoded bones breathe
+    loose = synthesis.generate_motion(lib, steps=5, seed=0, rigid=False)
+    assert evaluate.bone_length_std_cm(g.positions) < 1e-3
+    assert evaluate.bone_length_std_cm(loose.positions) > evaluate.bone_length_std_cm(rigid)
     still = np.repeat(g.positions[:1], 30, axis=0)
     assert evaluate.foot_sliding_cm_s(still, g.frame_time) == 0.0

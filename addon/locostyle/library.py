@@ -106,6 +106,8 @@ class StyleModel:
     #: under the style's own CVAE encoder (the aggregate posterior sampling draws from);
     #: empty for libraries written before it existed (sampling then uses the prior)
     posteriors: Dict[str, np.ndarray] = field(default_factory=dict)
+    #: primitive -> (n,) seconds: the duration of each posterior's step in this style
+    pool_durations: Dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class Library:
@@ -206,6 +208,16 @@ class Library:
             self._vaes[key] = post
         return self._vaes[key]
 
+    def pool_durations(self, primitive: str, style: str = NEUTRAL) -> Optional[np.ndarray]:
+        """Seconds of each step of the posterior pool (``posterior``) in this style, or None
+        where the library does not hold them (then the training clips' durations shifted
+        by the style's timing are used)."""
+        if style == NEUTRAL:
+            return np.asarray(self.primitives[primitive].durations, dtype=np.float64)
+        self.check_style(style)
+        d = self.style_models[style].pool_durations.get(primitive)
+        return None if d is None else np.asarray(d, dtype=np.float64)
+
     def duration_model(self, primitive: str, style: str = NEUTRAL) -> DurationModel:
         if style != NEUTRAL and primitive in self.style_models[style].durations:
             return self.style_models[style].durations[primitive]
@@ -268,6 +280,8 @@ class Library:
                 tensors[f"cvae/{sname}/{prim}/decoder"] = np.asarray(dec).reshape(-1)[-n_dec:]
             for prim, post in s.posteriors.items():
                 tensors[f"cvae/{sname}/{prim}/posterior"] = np.asarray(post, dtype=np.float32)
+            for prim, d in s.pool_durations.items():
+                tensors[f"cvae/{sname}/{prim}/pool_durations"] = np.asarray(d, dtype=np.float32)
             style_meta[sname] = {"examples": list(s.examples), "alpha": float(s.alpha),
                                  "epochs": int(s.epochs), "seconds": float(s.seconds),
                                  "primitives": sorted(s.decoders),
@@ -355,6 +369,21 @@ class Library:
                     out[prim] = t
                 return out
 
+            def pool_durations(sname, prim_names):
+                out = {}
+                for prim in prim_names:
+                    t = tensors.get(f"cvae/{sname}/{prim}/pool_durations")
+                    if t is None:
+                        continue
+                    t = np.asarray(t, dtype=np.float32).reshape(-1)
+                    post = tensors.get(f"cvae/{sname}/{prim}/posterior")
+                    if post is None or len(t) != len(post) or not (t > 0).all():
+                        raise ModelError(f"'{path}': style '{sname}', primitive '{prim}': "
+                                         f"{len(t)} pool durations do not match its posterior "
+                                         "or are not positive")
+                    out[prim] = t
+                return out
+
             for sname, sm in meta["styles"].items():
                 styles[sname] = StyleModel(
                     name=sname, examples=[typed(e, str, f"style '{sname}' example")
@@ -368,6 +397,7 @@ class Library:
                                              f"style '{sname}' target_source")),
                     seconds=float(sm.get("seconds", 0.0)),
                     posteriors=style_posteriors(sname, sm["primitives"]),
+                    pool_durations=pool_durations(sname, sm["primitives"]),
                     history={k: [float(x) for x in typed(v, list, f"style '{sname}' history")]
                              for k, v in typed(sm.get("history", {}), dict,
                                                f"style '{sname}' history").items()})

@@ -142,10 +142,13 @@ def sample_steps(library: Library, primitive: str, style: str, n: int, seed: int
     if idx is None:
         return clips, model.sample(int(n), rng)
     prim = library.primitives[primitive]
-    base = np.asarray(prim.durations, dtype=np.float64)
+    base = library.pool_durations(primitive, style)
+    shift = 0.0
+    if base is None:   # a style without pool timing: the neutral clips' own, shifted
+        base = np.asarray(prim.durations, dtype=np.float64)
+        shift = model.mean - prim.duration.mean
     if len(base) != len(library.posterior(primitive, style)):
         return clips, model.sample(int(n), rng)
-    shift = model.mean - prim.duration.mean
     d = base[idx] * np.exp(shift + DURATION_JITTER * rng.standard_normal(int(n)))
     return clips, np.clip(d, model.lo, model.hi)
 
@@ -191,28 +194,38 @@ STRAIGHT_CANDIDATES = 16
 STRAIGHT_TURN_WEIGHT = 2.0
 
 
-def instance_geometry(library: Library, primitive: str) -> Tuple[np.ndarray, np.ndarray]:
+def instance_geometry(library: Library, primitive: str, style: str = NEUTRAL
+                      ) -> Tuple[np.ndarray, np.ndarray]:
     """(end displacement (n, 2) in the step's start frame, heading change (n,)) of each
-    training instance of a primitive (cached on the library)."""
-    key = ("geometry", primitive, NEUTRAL)
+    step of the primitive's latent pool (``Library.posterior``): its posterior mean
+    decoded and played over the pool's duration (cached on the library)."""
+    key = ("geometry", primitive, style)
     cache = library._vaes
     if key not in cache:
-        p = library.primitives[primitive]
-        _, end, head = integrate_root(library.denormalise(p.clips), p.durations, (0.0, 0.0), 0.0)
+        post = library.posterior(primitive, style)
+        lat = post.shape[1] // 2
+        clips = _decode(library, primitive, style, len(post), 0,
+                        np.ascontiguousarray(post[:, :lat]))
+        d = library.pool_durations(primitive, style)
+        if d is None or len(d) != len(post):
+            d = np.full(len(post), math.exp(library.duration_model(primitive, style).mean))
+        _, end, head = integrate_root(clips, d, (0.0, 0.0), 0.0)
         cache[key] = (end, head)
     return cache[key]
 
 
 def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Generator,
-                     k: int = STRAIGHT_CANDIDATES, heading: float = 0.0) -> List[int]:
+                     k: Optional[int] = None, heading: float = 0.0, style: str = NEUTRAL
+                     ) -> List[int]:
     """Per step of `walk`, the training instance (of k drawn) whose root motion keeps the
     walk nearest the straight line ahead (lateral offset in metres + heading error in
     radians), planned step by step from the instances' own displacements."""
+    k = STRAIGHT_CANDIDATES if k is None else int(k)
     pos, head = np.zeros(2), float(heading)
     ahead = np.array([math.sin(heading), math.cos(heading)])
     out = []
     for name in walk:
-        end, dh = instance_geometry(library, name)
+        end, dh = instance_geometry(library, name, style)
         cand = rng.integers(0, len(dh), size=int(k))
         c, s_ = math.cos(head), math.sin(head)
         e = end[cand]
@@ -372,7 +385,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         # training instance is chosen to keep the walk straight ahead
         picks = None
         if z != "prior" and straight:
-            picks = straight_indices(library, walk, rng, heading=float(start_heading))
+            picks = straight_indices(library, walk, rng, heading=float(start_heading),
+                                     style=style)
         order = {}
         for i, name in enumerate(walk):
             order.setdefault(name, []).append(i)

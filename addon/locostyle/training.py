@@ -74,6 +74,12 @@ class TrainSettings:
     min_instances: int = 4
     #: train the autoencoder on the resampled primitive instances too (not only windows)
     ae_steps: bool = True
+    #: share of the CVAE's content data made of the style example's own instances
+    #: (repeated; 0: the neutral clips only, as in the paper)
+    style_example_share: float = 0.0
+    #: the latent pool a style samples from: "neutral" (its posteriors of the neutral
+    #: clips), "example" (of the example's instances) or "both"
+    style_pool: str = "neutral"
     #: the autoencoder's last epochs at a fifth of lr_ae (0: none)
     epochs_ae_anneal: int = 0
     mirror_below: int = 20
@@ -512,7 +518,8 @@ def style_targets(lib: Library, motions: List[LoadedMotion], action: str,
                   target_mode: str = "primitive"
                   ) -> Tuple[Dict[str, np.ndarray], Dict[str, str], Dict[str, List[float]]]:
     """Per primitive of the library: the style example's Gram target, where it came from,
-    and the example's durations of that primitive. target_mode "primitive" (default): the
+    and the example's durations of that primitive (``style_instances`` gives the
+    instances themselves). target_mode "primitive" (default): the
     Gram of the same primitive's instances in the example, all its windows where the
     primitive does not occur; "whole": all windows of the example for every primitive."""
     if target_mode not in ("primitive", "whole"):
@@ -549,6 +556,36 @@ def style_targets(lib: Library, motions: List[LoadedMotion], action: str,
             targets[name] = whole
             sources[name] = "whole example"
     return targets, sources, durs
+
+
+def style_instances(lib: Library, motions: List[LoadedMotion], action: str
+                    ) -> Dict[str, Tuple[np.ndarray, List[float]]]:
+    """Per primitive: the example's instances (n, window, 66) un-normalised features,
+    resampled like the training clips, with their durations; each primitive also gets
+    the mirror images of its opposite-foot twin's instances (one example then serves
+    both feet). Call after ``style_targets`` (which segments the motions)."""
+    window = lib.convae_config["window"]
+    raw: Dict[str, List[np.ndarray]] = {}
+    durs: Dict[str, List[float]] = {}
+    for m in motions:
+        for name, clip, dur in primitive_clips(m, window):
+            raw.setdefault(name, []).append(clip)
+            durs.setdefault(name, []).append(dur)
+    out = {}
+    for name in lib.primitive_names(action):
+        twin = mirror_name(name)
+        clips = list(raw.get(name, [])) + [mirror_features(c) for c in raw.get(twin, [])
+                                           if twin != name]
+        d = list(durs.get(name, [])) + (list(durs.get(twin, [])) if twin != name else [])
+        if clips:
+            out[name] = (np.stack(clips).astype(np.float32), d)
+    return out
+
+
+def style_shift(lib: Library, action: str, durs: Dict[str, List[float]], name: str) -> float:
+    """The style's log-duration shift of one primitive against the neutral model."""
+    model = style_durations(lib, action, durs)[name]
+    return float(model.mean - lib.primitives[name].duration.mean)
 
 
 def style_durations(lib: Library, action: str, durs: Dict[str, List[float]]) -> Dict[str, DurationModel]:
@@ -601,6 +638,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     prog.end("load")
     prog.begin("targets")
     targets, sources, durs = style_targets(lib, motions, action, target_mode)
+    examples = style_instances(lib, motions, action) if st.style_example_share > 0 else {}
     prog.end("targets")
 
     prog.begin("cvae")
@@ -614,19 +652,45 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     posteriors: Dict[str, np.ndarray] = {}
     histories: Dict[str, List[float]] = {}
     convae = lib.convae()
+    pool_durations: Dict[str, np.ndarray] = {}
     for k, p in enumerate(prims):
         x = encode_clips(convae, lib.primitives[p].clips, st.threads)
+        x_ex, d_ex = None, None
+        if p in examples:
+            x_ex = encode_clips(convae, lib.normalise(examples[p][0]), st.threads)
+            d_ex = np.asarray(examples[p][1], dtype=np.float32)
+        x_train = x
+        if x_ex is not None:
+            # the example's own instances join the content data, repeated to make up
+            # style_example_share of it: the decoder then learns the style's manifold
+            # from real styled steps, and the Gram loss generalises it to the neutral
+            # variety (the Gram loss alone pushed decodes off the manifold: jerk 2-4x
+            # real, diversity collapsed to 0.2-0.3; docs/quality.md)
+            share = min(max(st.style_example_share, 0.0), 0.9)
+            reps = max(1, int(round(share / (1.0 - share) * len(x) / len(x_ex))))
+            x_train = np.ascontiguousarray(np.concatenate([x] + [x_ex] * reps), dtype=np.float32)
         vae = make_vae(lib.vae_config, lib.primitives[p].params, seed=st.seed)
         target = nn.StyleTarget(gram=targets[p], time=t, alpha=alpha,
                                 prior_samples=st.prior_samples)
         sub = _SubProgress(prog, "cvae", done / total, sizes[p] / total, p)
-        hist = _train_model(vae, x, sub, f"cvae:{p}", epochs=epochs, batch_size=st.batch_vae,
+        hist = _train_model(vae, x_train, sub, f"cvae:{p}", epochs=epochs, batch_size=st.batch_vae,
                             learning_rate=st.lr_style, seed=st.seed + 100 + k,
                             threads=st.threads, style=target, precision=st.precision)
         histories[p] = [float(h) for h in np.asarray(hist).reshape(len(hist), -1)[:, 0]]
         params[p] = np.array(vae.params, dtype=np.float32, copy=True)
-        mu, logvar = vae.encode(x)
+        # the pool sampling draws from: the style's posteriors of the neutral clips, of
+        # the example's instances, or both (style_pool), each with its own timing
+        pool, pool_d = [], []
+        if st.style_pool in ("neutral", "both") or x_ex is None:
+            pool.append(x)
+            pool_d.append(np.asarray(lib.primitives[p].durations, dtype=np.float32)
+                          * np.float32(math.exp(style_shift(lib, action, durs, p))))
+        if st.style_pool in ("example", "both") and x_ex is not None:
+            pool.append(x_ex)
+            pool_d.append(d_ex)
+        mu, logvar = vae.encode(np.ascontiguousarray(np.concatenate(pool), dtype=np.float32))
         posteriors[p] = np.concatenate([mu, logvar], axis=1).astype(np.float32)
+        pool_durations[p] = np.concatenate(pool_d).astype(np.float32)
         done += sizes[p]
     prog.end("cvae")
 
@@ -636,7 +700,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
                              decoders={p: v[-vae_decoder_size(lib.vae_config):] for p, v in params.items()},
                              durations=style_durations(lib, action, durs), target_source=sources,
                              seconds=time.perf_counter() - t_start, history=histories,
-                             posteriors=posteriors))
+                             posteriors=posteriors, pool_durations=pool_durations))
     lib.save(library_path)
     try:
         prog.end("save")

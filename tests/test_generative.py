@@ -1,0 +1,161 @@
+"""The generative path's stages chosen by measurement (docs/quality.md): aggregate-posterior
+latents with each instance's timing, the straight-ahead instance choice, the rigid skeleton
+before the foot clean-up (the export keeps the cleaned feet), smooth foot pins, the
+minimum instance count of a primitive, the annealed autoencoder, style posterior pools."""
+import math
+
+import numpy as np
+import pytest
+
+from locostyle import bvh, dataset, export, footclean, store, synthesis, training
+from locostyle import skeleton as sk
+from locostyle.library import Library, ModelError
+
+from test_library import synthetic_walks
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    d = tmp_path_factory.mktemp("genwalks")
+    synthetic_walks(d, neutral=4, examples=1)
+    path = d / "tiny.lib"
+    st = training.TrainSettings.tiny(epochs_ae=6, epochs_ae_anneal=2, epochs_vae=30,
+                                     style_example_share=0.3, style_pool="both")
+    training.train_library([str(d)], str(path), settings=st)
+    training.add_style(str(path), "proud", [str(p) for p in d.glob("*_proud_*.bvh")], epochs=2)
+    lib = Library.load(path)
+    lib.data_dir = d
+    return lib
+
+
+def test_annealed_autoencoder_trains_all_its_epochs(lib):
+    assert lib.settings["epochs_ae_anneal"] == 2 and lib.settings["ae_steps"] is True
+    assert np.isfinite(lib.timings["autoencoder_final_loss"])
+
+
+def test_posterior_latents_centre_on_training_instances(lib):
+    name = "walk_leftStance"
+    post = lib.posterior(name)
+    n_clips = len(lib.primitives[name].clips)
+    lat = lib.vae_config["latent"]
+    assert post.shape == (n_clips, 2 * lat) and np.isfinite(post).all()
+    rng = np.random.default_rng(0)
+    z, idx = synthesis.sample_latents(lib, name, "neutral", 50, rng, temperature=0.0)
+    np.testing.assert_allclose(z, post[idx, :lat], atol=1e-6)
+    z1, idx1 = synthesis.sample_latents(lib, name, "neutral", 2000, np.random.default_rng(1))
+    # the spread around each mean is the posterior's own standard deviation
+    r = (z1 - post[idx1, :lat]) / np.exp(0.5 * post[idx1, lat:])
+    assert abs(r.std() - 1.0) < 0.05 and abs(r.mean()) < 0.05
+    assert synthesis.sample_latents(lib, name, "neutral", 5, rng, z="prior") == (None, None)
+    with pytest.raises(ValueError, match="z must be one of"):
+        synthesis.sample_latents(lib, name, "neutral", 5, rng, z="uniform")
+
+
+def test_each_step_keeps_the_timing_of_its_instance(lib):
+    name = "walk_rightStance"
+    base = lib.primitives[name].durations
+    rng = np.random.default_rng(3)
+    seed = 11
+    _, d = synthesis.sample_steps(lib, name, "neutral", 200, seed, rng)
+    _, idx = synthesis.sample_latents(lib, name, "neutral", 200, np.random.default_rng(seed))
+    ratio = np.log(d / base[idx])
+    assert np.abs(ratio).max() < 6 * synthesis.DURATION_JITTER
+    # the prior draws from the duration model instead (independent of any instance)
+    _, dp = synthesis.sample_steps(lib, name, "neutral", 200, seed, rng, z="prior")
+    assert not np.allclose(dp, d)
+
+
+def test_without_a_path_the_walk_keeps_straight_ahead(lib):
+    lateral = {}
+    for straight in (True, False):
+        offs = []
+        for seed in range(6):
+            g = synthesis.generate_motion(lib, steps=12, seed=seed, straight=straight)
+            track = g.positions[:, 0, [0, 2]]
+            offs.append(np.abs(track[:, 0]).max())   # the walk starts facing +Z at x = 0
+        lateral[straight] = float(np.mean(offs))
+    assert lateral[True] < lateral[False]
+
+
+def test_export_keeps_the_cleaned_feet(lib, tmp_path):
+    g = synthesis.generate_motion(lib, steps=10, seed=4)
+    # synthesis already holds the skeleton's bone lengths ...
+    bones = sk.bone_lengths(g.positions.astype(np.float64))
+    np.testing.assert_allclose(bones, np.broadcast_to(lib.skeleton.bone_lengths(), bones.shape),
+                               atol=2e-4)
+    # ... so the written BVH reproduces the cleaned positions, feet included
+    path = tmp_path / "w.bvh"
+    rep = export.write_bvh(path, g.positions, lib.skeleton, g.frame_time)
+    back, _ = dataset.load_canonical(path)
+    feet = [sk.FOOT_L, sk.TOES_L, sk.FOOT_R, sk.TOES_R]
+    assert np.abs(back[:, feet] - g.positions[:, feet]).max() < 2e-3
+    assert rep["mean_m"] < 2e-3
+    # without the rigid step the export moves the joints much more
+    loose = synthesis.generate_motion(lib, steps=10, seed=4, rigid=False)
+    assert export.fit_report(loose.positions, lib.skeleton)["mean_m"] > 2 * rep["mean_m"]
+
+
+def test_foot_pin_ramps_are_smooth():
+    assert footclean._smooth(0.0) == 0.0 and footclean._smooth(1.0) == 1.0
+    assert footclean._smooth(0.5) == pytest.approx(0.5)
+    # zero slope at both ends
+    assert footclean._smooth(1e-3) < 1e-5 and 1.0 - footclean._smooth(1.0 - 1e-3) < 1e-5
+    # one foot moving at constant speed, planted over frames 10..19
+    F = 30
+    pos = np.zeros((F, 21, 3), np.float32)
+    pos[:, :, 2] = np.linspace(0, 1.5, F)[:, None]
+    planted = np.zeros(F, bool)
+    planted[10:20] = True
+    targets, w = footclean.pin_targets(pos, planted, sk.FOOT_L, ramp=4)
+    assert (w[10:20] == 1).all() and w[5] == 0 and w[24] == 0
+    assert np.all(np.diff(w[5:11]) >= 0) and np.all(np.diff(w[19:25]) <= 0)
+    # after the pin the target moves with the foot, keeping the pin's last offset
+    off = targets[20:24, 2] - pos[20:24, sk.FOOT_L, 2]
+    np.testing.assert_allclose(off, off[0], atol=1e-6)
+    blended = w * targets[:, 2] + (1 - w) * pos[:, sk.FOOT_L, 2]
+    assert np.abs(np.diff(blended, 2)).max() < 0.1   # no kink where the pin starts or ends
+
+
+def test_rare_primitives_are_left_out(tmp_path):
+    synthetic_walks(tmp_path, neutral=3, examples=0)
+    st = training.TrainSettings.tiny(epochs_ae=1, epochs_vae=1, min_instances=5,
+                                     mirror_below=0)
+    lib = training.train_library([str(tmp_path)], tmp_path / "r.lib", settings=st)
+    names = lib.primitive_names("walk")
+    # three files: at most three starts and stops, dozens of steady steps
+    assert not any("begin" in n or "end" in n for n in names)
+    assert {"walk_leftStance", "walk_rightStance"} <= set(names)
+    g = lib.graph("walk")
+    assert not g.stands
+    walk = synthesis.generate_motion(lib, steps=6, seed=0)
+    assert np.isfinite(walk.positions).all()
+
+
+def test_style_pool_round_trips_and_is_validated(lib, tmp_path):
+    s = lib.style_models["proud"]
+    assert s.posteriors and set(s.posteriors) == set(s.pool_durations)
+    for p, post in s.posteriors.items():
+        n_neutral = len(lib.primitives[p].clips)
+        assert len(post) >= n_neutral   # neutral clips plus the example's instances
+        assert len(s.pool_durations[p]) == len(post) and (s.pool_durations[p] > 0).all()
+    path = tmp_path / "copy.lib"
+    lib.save(path)
+    back = Library.load(path)
+    for p in s.posteriors:
+        np.testing.assert_array_equal(back.style_models["proud"].posteriors[p], s.posteriors[p])
+        np.testing.assert_array_equal(back.style_models["proud"].pool_durations[p],
+                                      s.pool_durations[p])
+    # a pool-duration tensor that does not match its posterior is refused, naming it
+    tensors, meta = store.load(str(path))
+    p = sorted(s.posteriors)[0]
+    tensors[f"cvae/proud/{p}/pool_durations"] = np.ones(3, np.float32)
+    store.save(str(path), tensors, meta)
+    with pytest.raises(ModelError, match="pool durations do not match"):
+        Library.load(path)
+
+
+def test_style_steps_take_the_style_timing(lib):
+    p = "walk_leftStance"
+    _, d = synthesis.sample_steps(lib, p, "proud", 300, 5, np.random.default_rng(0))
+    pool = lib.pool_durations(p, "proud")
+    assert pool.min() * math.exp(-0.2) <= d.min() and d.max() <= pool.max() * math.exp(0.2)
