@@ -222,8 +222,23 @@ def generated(lib: Library, style: str, walks: int, steps: int, seed0: int = 100
             for k in range(walks)]
 
 
+def blender_rung(lib: Library, style: str, walks: int, steps: int, folder: Path) -> Path:
+    """R7: the add-on's baked armatures, read back from a saved .blend (bench/quality_blender.py)."""
+    if folder.exists():
+        shutil.rmtree(folder)
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "addon"))
+    cmd = [shutil.which("blender") or "blender", "-b", "--factory-startup", "--python-exit-code",
+           "1", "--python-use-system-env", "--python", str(ROOT / "bench" / "quality_blender.py"),
+           "--", "--library", str(lib.path), "--style", style, "--count", str(walks),
+           "--steps", str(steps), "--out", str(folder)]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    if r.returncode != 0 or "QUALITY_BLENDER" not in r.stdout:
+        raise RuntimeError(f"Blender rung failed: {(r.stdout + r.stderr)[-3000:]}")
+    return folder
+
+
 def generated_rungs(lib: Library, work: Path, walks: int, steps: int, style: str = "neutral",
-                    target: str = "normal", examples=()) -> dict:
+                    target: str = "normal", examples=(), blender: bool = False) -> dict:
     res = {}
     sets = {}
     if style == "neutral":
@@ -243,7 +258,29 @@ def generated_rungs(lib: Library, work: Path, walks: int, steps: int, style: str
         ex = examples if name.startswith("R6") else ()
         res[name] = evaluate(write_set(folder, clips, kind, lib.skeleton), target, ex)
         print(f"  {style:9s} {name:40s} {fmt(res[name])}", flush=True)
+    if blender and shutil.which("blender"):
+        name = "R7 Blender bake, read back from .blend"
+        folder = blender_rung(lib, style, walks, steps, work / f"{style}_R7")
+        res[name] = evaluate(folder, target, examples)
+        print(f"  {style:9s} {name:40s} {fmt(res[name])}", flush=True)
     return res
+
+
+#: the ground path of the path rung: 14 m with a gentle S-bend (metres, x z)
+PATH = np.array([(0.0, 0.0), (0.0, 4.0), (1.0, 7.5), (0.0, 11.0), (0.0, 14.0)])
+
+
+def path_rung(lib: Library, work: Path, walks: int, style: str, target: str, examples=()) -> dict:
+    """Walks along PATH (``generate_motion(path=...)``), exported as BVH."""
+    gens = [synthesis.generate_motion(lib, style=style, seed=2000 + k, path=PATH)
+            for k in range(walks)]
+    folder = work / f"{style}_path"
+    r = evaluate(write_set(folder, [(g.positions, g.frame_time) for g in gens], "export",
+                           lib.skeleton), target, examples)
+    r["path_error_m"] = float(np.mean([g.path_error for g in gens]))
+    print(f"  {style:9s} {'R6 along a path':40s} {fmt(r)} path error {r['path_error_m']:.2f} m",
+          flush=True)
+    return r
 
 
 def fmt(r: dict) -> str:
@@ -276,6 +313,8 @@ def main(argv=None) -> int:
     ap.add_argument("--ladder", action="store_true")
     ap.add_argument("--neutral", action="store_true")
     ap.add_argument("--styles", nargs="*", default=None, help="styles to add and judge (all six if none named)")
+    ap.add_argument("--blender", action="store_true", help="also the Blender bake rung (R7)")
+    ap.add_argument("--path", action="store_true", help="also walks along a path (R6 path)")
     ap.add_argument("--walks", type=int, default=20)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--work", default="/tmp/locostyle-quality")
@@ -304,7 +343,9 @@ def main(argv=None) -> int:
         print("ladder (real held-out normal walks)")
         res["ladder"] = ladder(lib, held, work)
     if args.neutral:
-        res["neutral"] = generated_rungs(lib, work, args.walks, args.steps)
+        res["neutral"] = generated_rungs(lib, work, args.walks, args.steps, blender=args.blender)
+        if args.path:
+            res["neutral"]["R6 path"] = path_rung(lib, work, args.walks, "neutral", "normal")
         t0 = time.perf_counter()
         synthesis.generate_motion(lib, steps=1000, seed=7)
         res["steps_1000_seconds"] = time.perf_counter() - t0
@@ -320,7 +361,9 @@ def main(argv=None) -> int:
             slib = training.add_style(styled, style, [ex])
             secs = time.perf_counter() - t0
             r = generated_rungs(slib, work, args.walks, args.steps, style=style, target=style,
-                                examples=[ex])
+                                examples=[ex], blender=args.blender)
+            if args.path:
+                r["R6 path"] = path_rung(slib, work, args.walks, style, style, [ex])
             r["style_seconds"] = secs
             m = training.load_motion(ex, slib.frame_time)
             training.segment_motion(m, "walk")

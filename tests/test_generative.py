@@ -159,3 +159,29 @@ def test_style_steps_take_the_style_timing(lib):
     _, d = synthesis.sample_steps(lib, p, "proud", 300, 5, np.random.default_rng(0))
     pool = lib.pool_durations(p, "proud")
     assert pool.min() * math.exp(-0.2) <= d.min() and d.max() <= pool.max() * math.exp(0.2)
+
+
+def test_smoothing_is_calibrated_to_real_jerk(lib, tmp_path):
+    from locostyle import calibration
+    assert "neutral" in lib.smoothing and "proud" in lib.smoothing
+    assert lib.smoothing["neutral"] in calibration.SIGMAS
+    # a smoother target asks for at least as much smoothing
+    lo, measured = calibration.calibrate_smoothing(lib, "neutral", 1e-3, walks=2, steps=6)
+    hi, _ = calibration.calibrate_smoothing(lib, "neutral", 1e6, walks=2, steps=6)
+    assert lo == max(calibration.SIGMAS) and hi == min(calibration.SIGMAS)
+    js = [measured[s] for s in calibration.SIGMAS]
+    assert js[0] > js[-1]                      # smoothing lowers jerk
+    with pytest.raises(ValueError, match="target jerk"):
+        calibration.calibrate_smoothing(lib, "neutral", float("nan"))
+    # the chosen width is used by default and kept in the file
+    g = synthesis.generate_motion(lib, steps=6, seed=1)
+    g2 = synthesis.generate_motion(lib, steps=6, seed=1, smooth=lib.smoothing["neutral"])
+    np.testing.assert_array_equal(g.positions, g2.positions)
+    path = tmp_path / "s.lib"
+    lib.save(path)
+    assert Library.load(path).smoothing == lib.smoothing
+    tensors, meta = store.load(str(path))
+    meta["smoothing"] = {"neutral": "lots"}
+    store.save(str(path), tensors, meta)
+    with pytest.raises(ModelError, match="smoothing of 'neutral'"):
+        Library.load(path)

@@ -117,7 +117,8 @@ class Library:
                  norm_std: np.ndarray, vae_config: dict, primitives: Dict[str, PrimitiveModel],
                  graphs: Dict[str, MotionGraph], skeleton: Skeleton, frame_time: float,
                  settings: dict, styles: Optional[Dict[str, StyleModel]] = None,
-                 training_files: Optional[List[str]] = None, timings: Optional[dict] = None):
+                 training_files: Optional[List[str]] = None, timings: Optional[dict] = None,
+                 smoothing: Optional[Dict[str, float]] = None):
         self.convae_config = dict(convae_config)
         self.convae_params = np.ascontiguousarray(convae_params, dtype=np.float32)
         self.norm_mean = np.asarray(norm_mean, dtype=np.float32)
@@ -131,6 +132,9 @@ class Library:
         self.style_models: Dict[str, StyleModel] = dict(styles or {})
         self.training_files = list(training_files or [])
         self.timings = dict(timings or {})
+        #: style -> Gaussian smoothing (frames) of its generated frames, calibrated to
+        #: the jerk of its real motion (locostyle.calibration); absent: the default
+        self.smoothing: Dict[str, float] = dict(smoothing or {})
         self.path: Optional[str] = None
         self._convae = None
         self._vaes: Dict[tuple, object] = {}
@@ -245,10 +249,12 @@ class Library:
                            "duration_mean_s": float(np.exp(p.duration.mean)),
                            "duration_min_s": float(p.durations.min()) if len(p.durations) else 0.0,
                            "duration_max_s": float(p.durations.max()) if len(p.durations) else 0.0}
-        styles = {NEUTRAL: {"examples": [], "primitives": sorted(self.primitives)}}
+        styles = {NEUTRAL: {"examples": [], "primitives": sorted(self.primitives),
+                            "smoothing": self.smoothing.get(NEUTRAL)}}
         for name, s in sorted(self.style_models.items()):
             styles[name] = {"examples": list(s.examples), "alpha": s.alpha, "epochs": s.epochs,
-                            "targets": dict(s.target_source), "seconds": round(s.seconds, 2)}
+                            "targets": dict(s.target_source), "seconds": round(s.seconds, 2),
+                            "smoothing": self.smoothing.get(name)}
         return {"path": self.path, "format": FORMAT, "version": FORMAT_VERSION,
                 "styles": self.styles, "actions": self.actions,
                 "graphs": {a: g.to_dict() for a, g in self.graphs.items()},
@@ -295,7 +301,8 @@ class Library:
                 "graphs": {a: g.to_dict() for a, g in self.graphs.items()},
                 "skeleton": {"joint_names": list(self.skeleton.joint_names)},
                 "frame_time": self.frame_time, "settings": self.settings,
-                "training_files": self.training_files, "timings": self.timings}
+                "training_files": self.training_files, "timings": self.timings,
+                "smoothing": {k: float(v) for k, v in self.smoothing.items()}}
         store.save(os.fspath(path), tensors, meta)
         self.path = os.fspath(path)
 
@@ -401,6 +408,15 @@ class Library:
                     history={k: [float(x) for x in typed(v, list, f"style '{sname}' history")]
                              for k, v in typed(sm.get("history", {}), dict,
                                                f"style '{sname}' history").items()})
+            def smoothing_of(m):
+                out = {}
+                for k, v in typed(m.get("smoothing", {}), dict, "'smoothing'").items():
+                    if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 10:
+                        raise ModelError(f"'{path}': malformed style library metadata "
+                                         f"(smoothing of '{k}' is {v!r}, expected 0..10 frames)")
+                    out[str(k)] = float(v)
+                return out
+
             graphs = {a: MotionGraph.from_dict(g) for a, g in meta["graphs"].items()}
             skel = Skeleton(list(meta["skeleton"]["joint_names"]),
                             np.asarray(need("skeleton/parents"), dtype=np.int32),
@@ -410,7 +426,7 @@ class Library:
                       vae_config=meta["vae"], primitives=prims, graphs=graphs, skeleton=skel,
                       frame_time=float(meta["frame_time"]), settings=meta.get("settings", {}),
                       styles=styles, training_files=meta.get("training_files", []),
-                      timings=meta.get("timings", {}))
+                      timings=meta.get("timings", {}), smoothing=smoothing_of(meta))
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             if isinstance(exc, ModelError):
                 raise

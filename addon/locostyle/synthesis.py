@@ -439,7 +439,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
 
     resampled = [resample(c, _clip_frames(d, ft)) for c, d in zip(chosen, durations)]
     feats, spans = stitch(resampled, blend=blend)
-    sigma = SMOOTH_SIGMA if smooth is None else float(smooth)
+    sigma = library.smoothing.get(style, SMOOTH_SIGMA) if smooth is None else float(smooth)
     if sigma > 0:
         feats = features.gaussian_smooth_numpy(feats, sigma).astype(np.float32)
     positions = features.features_to_positions(feats, ft, start_position=tuple(start_pos),

@@ -80,6 +80,12 @@ class TrainSettings:
     #: the latent pool a style samples from: "neutral" (its posteriors of the neutral
     #: clips), "example" (of the example's instances) or "both"
     style_pool: str = "neutral"
+    #: augmented copies (locostyle.augment) added to the autoencoder's data, as a
+    #: fraction of it (0: none)
+    ae_augment: float = 0.0
+    #: choose each style's smoothing to match the jerk of its real motion
+    #: (locostyle.calibration); off: synthesis.SMOOTH_SIGMA for every style
+    calibrate_smoothing: bool = True
     #: the autoencoder's last epochs at a fifth of lr_ae (0: none)
     epochs_ae_anneal: int = 0
     mirror_below: int = 20
@@ -423,6 +429,16 @@ def train_library(files: Sequence, out_path, action: str = "walk",
     if st.ae_steps:
         step_clips = [((np.stack(clips[n]) - mean) / std).astype(np.float32) for n in usable]
         ae_data = np.concatenate([windows] + step_clips).astype(np.float32)
+    if st.ae_augment > 0:
+        # plausible variations of the neutral clips (tempo, amplitude, lean, crouch,
+        # mirror: locostyle.augment) so that the feature space also holds styled motion
+        from .augment import augment_clips
+        rng = np.random.default_rng(st.seed + 11)
+        n_aug = int(round(st.ae_augment * len(ae_data)))
+        pick = rng.integers(0, len(ae_data), size=n_aug)
+        raw = ae_data[pick] * std + mean
+        aug = (augment_clips(raw, rng) - mean) / std
+        ae_data = np.concatenate([ae_data, aug.astype(np.float32)]).astype(np.float32)
     prog.begin("autoencoder")
     convae = nn.ConvAE(channels=features.N_CHANNELS, filters=st.filters, kernel=st.kernel,
                        window=st.window, dropout=st.dropout, seed=st.seed)
@@ -476,6 +492,12 @@ def train_library(files: Sequence, out_path, action: str = "walk",
         frame_time=frame_time, settings=st.to_dict(),
         training_files=[os.path.basename(m.path) for m in motions])
     lib._convae = convae
+    if st.calibrate_smoothing:
+        from .calibration import calibrate_smoothing, pooled_jerk
+        real_jerk = pooled_jerk([(m.positions, m.frame_time) for m in motions])
+        lib.smoothing[NEUTRAL], measured = calibrate_smoothing(lib, NEUTRAL, real_jerk, action)
+        prog.timings["smoothing"] = {"target_jerk": round(real_jerk, 1),
+                                     **{str(k): round(v, 1) for k, v in measured.items()}}
     lib.timings = dict(prog.timings)
     lib.timings["autoencoder_final_loss"] = float(np.asarray(ae_hist).reshape(-1)[-1]) if len(ae_hist) else float("nan")
     lib.timings["segmentation_failures"] = failed[:20]
@@ -701,6 +723,11 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
                              durations=style_durations(lib, action, durs), target_source=sources,
                              seconds=time.perf_counter() - t_start, history=histories,
                              posteriors=posteriors, pool_durations=pool_durations))
+    lib.smoothing.pop(name, None)
+    if st.calibrate_smoothing:
+        from .calibration import calibrate_smoothing, pooled_jerk
+        real_jerk = pooled_jerk([(m.positions, m.frame_time) for m in motions])
+        lib.smoothing[name], _ = calibrate_smoothing(lib, name, real_jerk, action)
     lib.save(library_path)
     try:
         prog.end("save")

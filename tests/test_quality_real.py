@@ -1,0 +1,61 @@
+"""A reduced motion-quality run on real capture (the full one: bench/quality.py).
+
+A small neutral library is trained on part of the shared normal walks (the paper's
+network sizes are cut down to keep the test to about a minute); walks are sampled and
+exported as BVH, and the exported files are judged with the independent evaluator's
+definitions (``locostyle.evaluate``, checked against ../shared/eval in
+test_evaluate_metrics.py) against real normal walks that were not trained on. The
+margins are wider than the issue's acceptance figures (bench/RESULTS.md holds those, for
+the default library), but they fail for the motion the project produced before: jerk
+12x real, planted share 0.4x real, skating 3x real.
+"""
+import numpy as np
+import pytest
+
+from locostyle import evaluate, export, synthesis, training
+from locostyle.library import Library
+
+
+@pytest.fixture(scope="module")
+def quality_run(tmp_path_factory):
+    from conftest import MOCAP_DIR
+    if not MOCAP_DIR.is_dir():
+        pytest.skip(f"real capture not found at {MOCAP_DIR} (../shared/mocap is absent)")
+    files = sorted(MOCAP_DIR.glob("dataset-2_walk_normal_*.bvh"))
+    if len(files) < 12:
+        pytest.skip(f"too few normal walks in {MOCAP_DIR} ({len(files)})")
+    held = files[3::6]
+    train = [f for f in files if f not in held]
+    work = tmp_path_factory.mktemp("quality")
+    st = training.TrainSettings(filters=64, kernel=25, hidden=(256, 128), latent=16,
+                                epochs_ae=60, epochs_ae_anneal=15, lr_ae=1e-3, dropout=0.1,
+                                epochs_vae=80, lr_vae=5e-4)
+    lib = training.train_library(train, work / "q.lib", settings=st)
+    lib = Library.load(work / "q.lib")
+    out = work / "gen"
+    out.mkdir()
+    paths = []
+    for k in range(8):
+        g = synthesis.generate_motion(lib, steps=14, seed=100 + k)
+        p = out / f"gen_{k}.bvh"
+        export.write_bvh(p, g.positions, lib.skeleton, g.frame_time)
+        paths.append(p)
+    gen = evaluate.physical_stats([evaluate.load_clip(p) for p in paths])
+    real = evaluate.physical_stats([evaluate.load_clip(p) for p in held])
+    return lib, gen, real
+
+
+def test_real_library_leaves_out_the_unseen_starts_and_stops(quality_run):
+    lib, _, _ = quality_run
+    # the shared walks are cut mid-walk: the one start and stop they hold are too few
+    names = lib.primitive_names("walk")
+    assert set(names) == {"walk_leftStance", "walk_rightStance"}
+
+
+def test_exported_walks_meet_the_physical_criteria(quality_run):
+    _, gen, real = quality_run
+    print("generated", gen, "real", real)
+    assert gen["jerk_m_s3"] <= 2.0 * real["jerk_m_s3"]
+    assert gen["contact_frac"] >= 0.75 * real["contact_frac"]
+    assert gen["skate_speed_cm_s"] <= 1.5 * real["skate_speed_cm_s"]
+    assert gen["bone_cv_max_pct"] < 0.01           # rigid bones in the written file
