@@ -91,7 +91,7 @@ static double bench_vae(int b, int style, int n, int epochs)
     float *x = random_data((size_t)n * c.input_dim, 2, 0.3f);
     float gram[256 * 256];
     ls_gram_mean(x, 4, 30, 256, gram, &err);
-    ls_style_target st = {gram, 30, 256, 200.0f, 0};
+    ls_style_target st = {gram, 30, 256, 200.0f, 0, 0};
     ls_train_config tc;
     ls_train_config_default(&tc);
     tc.batch_size = b;
@@ -311,7 +311,7 @@ static void bench_warmstart(const char *pn, int nn, const char *ps, int ns, int 
     die(ls_vae_train(neutral, yn, nn, NULL, &tc, NULL, NULL, NULL, &err), &err);
     printf("neutral VAE (%d epochs): samples' relative Gram distance to style %.3f\n", tc.epochs,
            gram_distance(neutral, target, 500));
-    ls_style_target st = {target, 30, 256, 200.0f, 0};
+    ls_style_target st = {target, 30, 256, 200.0f, 0, 0};
     const char *as = getenv("ALPHA"), *prior = getenv("PRIOR");
     if (as) st.alpha = (float)atof(as);
     if (prior) st.prior_samples = atoi(prior);

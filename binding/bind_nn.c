@@ -351,16 +351,17 @@ static PyObject *h_convae_train(PyObject *self, PyObject *args)
     return finish_training(self, &ctx, rc, &err);
 }
 
-/* vae_train(x, n, gram or None, time, channels, alpha, prior_samples,
+/* vae_train(x, n, gram or None, time, channels, alpha, prior_samples, batch_mean,
  *           epochs, batch, lr, beta1, beta2, eps, clip, seed, threads, precision, progress, history) */
 static PyObject *h_vae_train(PyObject *self, PyObject *args)
 {
     nn_handle *h = (nn_handle *)self;
     PyObject *xo, *go, *prog, *histo;
-    int n, time, channels, prior, epochs, batch, threads, precision;
+    int n, time, channels, prior, batch_mean, epochs, batch, threads, precision;
     double alpha, lr, b1, b2, eps, clip;
     unsigned long long seed;
-    if (!PyArg_ParseTuple(args, "OiOiidiiidddddKiiOO", &xo, &n, &go, &time, &channels, &alpha, &prior, &epochs,
+    if (!PyArg_ParseTuple(args, "OiOiidiiiidddddKiiOO", &xo, &n, &go, &time, &channels, &alpha, &prior,
+                          &batch_mean, &epochs,
                           &batch, &lr, &b1, &b2, &eps, &clip, &seed, &threads, &precision, &prog, &histo))
         return NULL;
     if (want_kind(h, KIND_VAE) < 0) return NULL;
@@ -390,6 +391,7 @@ static PyObject *h_vae_train(PyObject *self, PyObject *args)
         st.channels = channels;
         st.alpha = (float)alpha;
         st.prior_samples = prior;
+        st.batch_mean = batch_mean != 0;
     }
     ls_train_config tc;
     fill_train_config(&tc, epochs, batch, lr, b1, b2, eps, 0.0, clip, seed, threads);

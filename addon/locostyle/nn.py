@@ -196,6 +196,9 @@ class StyleTarget:
     time: Optional[int] = None
     alpha: float = 200.0
     prior_samples: int = 0
+    #: pull the batch's mean Gram to the target (True) instead of every sample's (the
+    #: paper's per-sample loss, False); see ls_style_target.batch_mean
+    batch_mean: bool = False
 
 
 class VAE:
@@ -252,7 +255,7 @@ class VAE:
 
     def _style_args(self, style, style_alpha: Optional[float], prior_samples: Optional[int]):
         if style is None:
-            return (None, 0, 0, 0.0, 0)
+            return (None, 0, 0, 0.0, 0, 0)
         if isinstance(style, dict):
             style = StyleTarget(**style)
         if not isinstance(style, StyleTarget):
@@ -271,7 +274,7 @@ class VAE:
         prior = int(style.prior_samples if prior_samples is None else prior_samples)
         if alpha < 0 or prior < 0:
             raise ValueError("style alpha and prior_samples must be >= 0")
-        return (g, int(t), int(ch), alpha, prior)
+        return (g, int(t), int(ch), alpha, prior, int(bool(style.batch_mean)))
 
     def train(self, data, epochs: int, batch_size: int = 32, learning_rate: float = 1e-4, seed: int = 0,
               threads: int = 1, progress: Optional[ProgressFn] = None,
@@ -300,11 +303,11 @@ class VAE:
         if not learning_rate > 0:
             raise ValueError(f"learning_rate must be > 0, got {learning_rate}")
         _check_progress(progress)
-        g, t, ch, alpha, prior = self._style_args(style, style_alpha, prior_samples)
+        g, t, ch, alpha, prior, batch_mean = self._style_args(style, style_alpha, prior_samples)
         history = np.zeros((epochs, 4), dtype=np.float32)
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
-        args = (x, x.shape[0], g, t, ch, alpha, prior, epochs, batch_size, float(learning_rate), float(beta1),
+        args = (x, x.shape[0], g, t, ch, alpha, prior, batch_mean, epochs, batch_size, float(learning_rate), float(beta1),
                 float(beta2), float(eps), float(grad_clip), int(seed) & (2**64 - 1), threads,
                 PRECISIONS[precision])
         return _train_call(self._h.vae_train, history, args, progress)

@@ -73,7 +73,7 @@ class GeneratedMotion:
 #: "prior" is the paper's z ~ N(0, I), which measured off the data (docs/quality.md)
 Z_MODES = ("posterior", "prior")
 DEFAULT_Z = "posterior"
-Z_TEMPERATURE = 1.0
+Z_TEMPERATURE = 2.0
 
 
 #: spread (log-seconds) of a step's duration around the duration of the training

@@ -43,29 +43,32 @@ ProgressFn = Callable[[str, float, str], Optional[bool]]
 
 @dataclass
 class TrainSettings:
-    """Every size and schedule of a library. Defaults are the paper's (Du et al. 2019):
-    ConvAE 256 filters, kernel 25, windows of 60 frames (30 overlap), dropout 0.25,
-    300 epochs at lr 1e-5; VAE 512-256-128 -> 32, 300 epochs at lr 1e-4; alpha 200.
-    The paper leaves open which z the style loss sees: we use the batch's posterior z plus
-    ``prior_samples`` = 16 draws z ~ N(0, I), which measured closer in style to the
-    example than the posterior alone (bench/RESULTS.md, pipeline)."""
+    """Every size and schedule of a library. The defaults are the paper's network sizes
+    (Du et al. 2019: ConvAE 256 filters, kernel 25, windows of 60 frames with 30 overlap;
+    VAE 512-256-128 -> 32; alpha 200) with the schedule and the departures that measured
+    best with ../shared/eval on held-out real walks (docs/quality.md, bench/RESULTS.md):
+    the autoencoder trained on the windows AND the resampled steps, with augmented copies
+    (locostyle.augment), dropout 0.1, 150 epochs at lr 5e-4 of which the last 40 at a
+    fifth of it; VAEs 150 epochs at lr 5e-4; the style loss on the batch's mean Gram;
+    primitives with fewer than 4 instances left out; each style's smoothing calibrated to
+    the jerk of its real motion. ``paper()`` is the paper's own schedule."""
     window: int = 60
     hop: int = 30
     filters: int = 256
     kernel: int = 25
-    dropout: float = 0.25
-    epochs_ae: int = 300
+    dropout: float = 0.1
+    epochs_ae: int = 150
     batch_ae: int = 32
-    lr_ae: float = 1e-5
+    lr_ae: float = 5e-4
     l1_ae: float = 0.0
     hidden: Tuple[int, ...] = (512, 256, 128)
     latent: int = 32
-    epochs_vae: int = 300
+    epochs_vae: int = 150
     batch_vae: int = 32
-    lr_vae: float = 1e-4
+    lr_vae: float = 5e-4
     alpha: float = 200.0
-    epochs_style: int = 40
-    lr_style: float = 1e-4
+    epochs_style: int = 25
+    lr_style: float = 2e-4
     prior_samples: int = 16
     #: a primitive with fewer instances (mirrored twins included) is left out of the
     #: library and its graph: the shared capture holds one start from standing and one
@@ -74,6 +77,9 @@ class TrainSettings:
     min_instances: int = 4
     #: train the autoencoder on the resampled primitive instances too (not only windows)
     ae_steps: bool = True
+    #: the Gram style loss on "sample" (every decoded sample's Gram, the paper) or
+    #: "batch" (the batch's mean Gram: the style as a distribution)
+    style_loss: str = "batch"
     #: share of the CVAE's content data made of the style example's own instances
     #: (repeated; 0: the neutral clips only, as in the paper)
     style_example_share: float = 0.0
@@ -82,12 +88,12 @@ class TrainSettings:
     style_pool: str = "neutral"
     #: augmented copies (locostyle.augment) added to the autoencoder's data, as a
     #: fraction of it (0: none)
-    ae_augment: float = 0.0
+    ae_augment: float = 1.0
     #: choose each style's smoothing to match the jerk of its real motion
     #: (locostyle.calibration); off: synthesis.SMOOTH_SIGMA for every style
     calibrate_smoothing: bool = True
     #: the autoencoder's last epochs at a fifth of lr_ae (0: none)
-    epochs_ae_anneal: int = 0
+    epochs_ae_anneal: int = 40
     mirror_below: int = 20
     threads: int = 1
     seed: int = 0
@@ -99,8 +105,10 @@ class TrainSettings:
     def paper(cls, **overrides) -> "TrainSettings":
         """The paper's own schedule (Du et al. 2019): ConvAE 300 epochs at lr 1e-5, VAE 300
         epochs at lr 1e-4, alpha 200 (hours here, and under-trained on small data)."""
-        base = cls(epochs_ae=300, batch_ae=32, lr_ae=1e-5, epochs_vae=300, lr_vae=1e-4,
-                   alpha=200.0, epochs_style=40, lr_style=1e-4, prior_samples=16, ae_steps=False)
+        base = cls(dropout=0.25, epochs_ae=300, batch_ae=32, lr_ae=1e-5, epochs_vae=300,
+                   lr_vae=1e-4, alpha=200.0, epochs_style=40, lr_style=1e-4, prior_samples=16,
+                   ae_steps=False, ae_augment=0.0, epochs_ae_anneal=0, style_loss="sample",
+                   min_instances=1, calibrate_smoothing=False)
         return replace(base, **overrides)
 
     @classmethod
@@ -115,8 +123,8 @@ class TrainSettings:
     def fast(cls, **overrides) -> "TrainSettings":
         """The paper's network sizes with a schedule for this machine (bench/acceptance):
         higher learning rates and fewer epochs."""
-        base = cls(epochs_ae=60, batch_ae=32, lr_ae=5e-4, l1_ae=0.0, epochs_vae=150,
-                   lr_vae=5e-4, epochs_style=25, lr_style=2e-4)
+        base = cls(epochs_ae=60, epochs_ae_anneal=15, batch_ae=32, lr_ae=5e-4, l1_ae=0.0,
+                   epochs_vae=100, lr_vae=5e-4, epochs_style=25, lr_style=2e-4)
         return replace(base, **overrides)
 
     @classmethod
@@ -692,8 +700,11 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
             reps = max(1, int(round(share / (1.0 - share) * len(x) / len(x_ex))))
             x_train = np.ascontiguousarray(np.concatenate([x] + [x_ex] * reps), dtype=np.float32)
         vae = make_vae(lib.vae_config, lib.primitives[p].params, seed=st.seed)
+        if st.style_loss not in ("batch", "sample"):
+            raise ValueError(f"style_loss must be 'batch' or 'sample', got {st.style_loss!r}")
         target = nn.StyleTarget(gram=targets[p], time=t, alpha=alpha,
-                                prior_samples=st.prior_samples)
+                                prior_samples=st.prior_samples,
+                                batch_mean=st.style_loss == "batch")
         sub = _SubProgress(prog, "cvae", done / total, sizes[p] / total, p)
         hist = _train_model(vae, x_train, sub, f"cvae:{p}", epochs=epochs, batch_size=st.batch_vae,
                             learning_rate=st.lr_style, seed=st.seed + 100 + k,

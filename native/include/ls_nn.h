@@ -130,6 +130,12 @@ typedef struct ls_style_target {
     int channels;
     float alpha;
     int prior_samples; /* extra prior samples per batch for the style term (0 = none) */
+    /* 0: every sample's Gram is pulled to the target (the paper's per-sample loss);
+     * 1: the mean Gram of the batch's samples is (ls_gram_batch_loss): the style is
+     *    matched by the distribution, each sample keeps its own variety. Measured on
+     *    real walks (docs/quality.md): per-sample collapsed the diversity of elderly
+     *    samples to 0.2-0.3 of real, even at alpha 10 */
+    int batch_mean;
 } ls_style_target;
 
 typedef struct ls_vae ls_vae;

@@ -308,7 +308,25 @@ double ls_kl_loss(float *dmu, float *dlogvar, const float *mu, const float *logv
 
 size_t ls_gram_loss_ws(int N, int time, int ch)
 {
-    return (size_t)N * time * ch + (size_t)time * time;
+    size_t a = (size_t)N * time * ch + (size_t)time * time, b = (size_t)ch * ch;
+    return a > b ? a : b;
+}
+
+double ls_gram_batch_loss(float *dy, const float *y, const float *target, float alpha, int N,
+                          int time, int ch, float *ws)
+{
+    float *d = ws; /* [ch, ch]: mean Gram - target */
+    ls_gram_mean_compute(d, y, N, time, ch);
+    size_t cc = (size_t)ch * ch;
+    double total = 0.0;
+    for (size_t k = 0; k < cc; k++) {
+        d[k] -= target[k];
+        total += (double)d[k] * d[k];
+    }
+    if (dy) /* dy_i += 4 alpha / (N time) * y_i D  (D symmetric) */
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, N * time, ch, ch,
+                    4.0f * alpha / ((float)N * (float)time), y, ch, d, ch, 1.0f, dy, ch);
+    return alpha * total;
 }
 
 double ls_gram_loss(float *dy, const float *y, const float *target, float alpha, int N, int time,

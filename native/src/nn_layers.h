@@ -99,6 +99,10 @@ double ls_kl_loss(float *dmu, float *dlogvar, const float *mu, const float *logv
 size_t ls_gram_loss_ws(int N, int time, int ch);
 double ls_gram_loss(float *dy, const float *y, const float *target, float alpha, int N, int time,
                     int ch, float *ws);
+/* The batch form: alpha * ||mean_i G(y_i) - target||^2 (one loss for the batch) and its
+ * gradient added into dy; the same workspace. */
+double ls_gram_batch_loss(float *dy, const float *y, const float *target, float alpha, int N,
+                          int time, int ch, float *ws);
 /* gram [ch, ch] = mean_i y_i^T y_i / time (full symmetric matrix). */
 void ls_gram_mean_compute(float *gram, const float *y, int N, int time, int ch);
 

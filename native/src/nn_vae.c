@@ -654,8 +654,9 @@ static step_losses batch_forward(ls_vae *m, vae_work *w, int B, int P,
     memset(w->g_lv, 0, sizeof(float) * (size_t)B * L);
     s.kl = ls_kl_loss(w->g_mu, w->g_lv, w->mu, w->lv, B, L, 1.0f);
     if (style)
-        s.style = ls_gram_loss(w->g_out, w->out, style->gram, style->alpha, R, style->time,
-                               style->channels, w->gram_ws);
+        s.style = (style->batch_mean ? ls_gram_batch_loss : ls_gram_loss)(
+            w->g_out, w->out, style->gram, style->alpha, R, style->time, style->channels,
+            w->gram_ws);
     s.total = s.rec + s.kl + s.style;
     return s;
 }

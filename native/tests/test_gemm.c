@@ -143,7 +143,7 @@ static void test_vae_gradient_paths_agree(void)
     float maps[2 * 70], gram[10 * 10];
     fill(maps, 140, &r);
     ls_gram_mean_compute(gram, maps, 2, 7, 10);
-    ls_style_target st = {gram, 7, 10, 3.0f, P};
+    ls_style_target st = {gram, 7, 10, 3.0f, P, 0};
     size_t np = ls_vae_num_params(m);
     float *g0 = malloc(sizeof(float) * np), *g1 = malloc(sizeof(float) * np);
     double l0 = ls_vae_loss_grad_path(m, x, B, eps, &st, g0, 0);

@@ -278,7 +278,7 @@ typedef struct {
     int B, dim, time, ch, N;
     float *y, *t, *mu, *lv, *ws;
     float alpha;
-    int kind; /* 0 mse, 1 kl, 2 gram */
+    int kind; /* 0 mse, 1 kl, 2 gram, 3 batch-mean gram */
 } loss_ctx;
 
 static double loss_value(void *c)
@@ -286,6 +286,7 @@ static double loss_value(void *c)
     loss_ctx *l = c;
     if (l->kind == 0) return ls_mse_loss(NULL, l->y, l->t, l->B, (size_t)l->dim, 1.0f);
     if (l->kind == 1) return ls_kl_loss(NULL, NULL, l->mu, l->lv, l->B, l->dim, 1.0f);
+    if (l->kind == 3) return ls_gram_batch_loss(NULL, l->y, l->t, l->alpha, l->N, l->time, l->ch, l->ws);
     return ls_gram_loss(NULL, l->y, l->t, l->alpha, l->N, l->time, l->ch, l->ws);
 }
 
@@ -356,6 +357,25 @@ static void test_gram_loss_and_gradient(void)
     fill_uniform(one, TM * CH, &g, -1, 1);
     ls_gram_mean_compute(tg, one, 1, TM, CH);
     CHECK_NEAR(ls_gram_loss(NULL, one, tg, alpha, 1, TM, CH, ws), 0.0, 1e-5);
+
+    /* the batch form: alpha * ||mean_i G_i - target||^2, against its definition ... */
+    float dyb[M] = {0};
+    double vb = ls_gram_batch_loss(dyb, y, target, alpha, N, TM, CH, ws);
+    double refb = 0;
+    for (int a = 0; a < CH; a++)
+        for (int b = 0; b < CH; b++) {
+            double s = 0;
+            for (int i = 0; i < N * TM; i++) s += (double)y[i * CH + a] * y[i * CH + b];
+            double d = s / (N * TM) - target[a * CH + b];
+            refb += alpha * d * d;
+        }
+    CHECK_NEAR(vb, refb, 1e-5 * fmax(1.0, refb));
+    /* ... by finite differences ... */
+    loss_ctx lb = {0, 0, TM, CH, N, y, target, 0, 0, ws, alpha, 3};
+    CHECK(fd_check("gram batch dy", loss_value, &lb, y, dyb, M, 1e-2f, 200) == 0);
+    /* ... zero when the batch's mean Gram is the target though no single map's is */
+    CHECK_NEAR(ls_gram_batch_loss(NULL, other, target, alpha, N, TM, CH, ws), 0.0, 1e-5);
+    CHECK(ls_gram_loss(NULL, other, target, alpha, N, TM, CH, ws) > 1e-3);
     free(ws);
 }
 

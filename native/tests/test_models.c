@@ -100,7 +100,7 @@ static void test_cvae_loss_gradient(void)
     fill_uniform(maps, 24, &r, -1, 1);
     ls_error err;
     CHECK(ls_gram_mean(maps, 2, 3, 4, gram, &err) == LS_OK);
-    ls_style_target st = {gram, 3, 4, 0.7f, 2};
+    ls_style_target st = {gram, 3, 4, 0.7f, 2, 0};
     check_vae_gradient(&st, "cvae");
     st.prior_samples = 0;
     check_vae_gradient(&st, "cvae no prior");
@@ -300,7 +300,7 @@ static void test_cvae_moves_gram_toward_target(void)
     ls_rng_seed(&r, 3);
     fill_uniform(styled_rows, 48, &r, -1.0f, 1.0f);
     ls_gram_mean(styled_rows, 4, 3, 4, target, &err);
-    ls_style_target st = {target, 3, 4, 5.0f, 4};
+    ls_style_target st = {target, 3, 4, 5.0f, 4, 0};
     CHECK(ls_vae_copy_params(styled, neutral, &err) == LS_OK);
     tc.epochs = 20;
     float h[4 * 20];
@@ -694,7 +694,7 @@ static void test_vae_rejects_bad_arguments(void)
     ls_train_config tc;
     ls_train_config_default(&tc);
     tc.epochs = 1;
-    ls_style_target st = {gram, 4, 4, 1.0f, 0}; /* 4 x 4 != 12 */
+    ls_style_target st = {gram, 4, 4, 1.0f, 0, 0}; /* 4 x 4 != 12 */
     CHECK(ls_vae_train(m, x, 10, &st, &tc, NULL, NULL, NULL, &err) == LS_ERR_VALUE);
     CHECK(strstr(err.message, "input_dim 12") != NULL);
     st.time = 3;
