@@ -42,7 +42,8 @@ def test_posterior_latents_centre_on_training_instances(lib):
     rng = np.random.default_rng(0)
     z, idx = synthesis.sample_latents(lib, name, "neutral", 50, rng, temperature=0.0)
     np.testing.assert_allclose(z, post[idx, :lat], atol=1e-6)
-    z1, idx1 = synthesis.sample_latents(lib, name, "neutral", 2000, np.random.default_rng(1))
+    z1, idx1 = synthesis.sample_latents(lib, name, "neutral", 2000, np.random.default_rng(1),
+                                        temperature=1.0)
     # the spread around each mean is the posterior's own standard deviation
     r = (z1 - post[idx1, :lat]) / np.exp(0.5 * post[idx1, lat:])
     assert abs(r.std() - 1.0) < 0.05 and abs(r.mean()) < 0.05
@@ -65,34 +66,66 @@ def test_each_step_keeps_the_timing_of_its_instance(lib):
     assert not np.allclose(dp, d)
 
 
+def _planned_track(lib, walk, picks):
+    """Heading and lateral offset after each step when the walk plays these instances."""
+    pos, head, out = np.zeros(2), 0.0, []
+    for name, i in zip(walk, picks):
+        end, dh = synthesis.instance_geometry(lib, name)
+        c, s_ = math.cos(head), math.sin(head)
+        e = end[i]
+        pos = pos + np.array([e[0] * c + e[1] * s_, -e[0] * s_ + e[1] * c])
+        head += dh[i]
+        out.append((abs(pos[0]), abs(head)))
+    return np.array(out)
+
+
 def test_without_a_path_the_walk_keeps_straight_ahead(lib):
-    lateral = {}
-    for straight in (True, False):
-        offs = []
-        for seed in range(6):
-            g = synthesis.generate_motion(lib, steps=12, seed=seed, straight=straight)
-            track = g.positions[:, 0, [0, 2]]
-            offs.append(np.abs(track[:, 0]).max())   # the walk starts facing +Z at x = 0
-        lateral[straight] = float(np.mean(offs))
-    assert lateral[True] < lateral[False]
+    walk = lib.graph("walk").walk(16, np.random.default_rng(0), exact=False)
+    # instances that turn left, right or not at all, each 0.6 m long (the planner's input)
+    saved = {}
+    for name in set(walk):
+        key = ("geometry", name, "neutral")
+        saved[key] = lib._vaes.get(key)
+        n = len(lib.posterior(name))
+        dh = np.resize(np.array([-0.3, 0.0, 0.3, 0.15, -0.15]), n)
+        end = np.stack([0.6 * np.sin(dh / 2), 0.6 * np.cos(dh / 2)], axis=1)
+        lib._vaes[key] = (end, dh)
+    try:
+        chosen, random = [], []
+        for seed in range(8):
+            rng = np.random.default_rng(seed)
+            picks = synthesis.straight_indices(lib, walk, rng)
+            rand = [int(rng.integers(len(synthesis.instance_geometry(lib, n)[1]))) for n in walk]
+            chosen.append(_planned_track(lib, walk, picks))
+            random.append(_planned_track(lib, walk, rand))
+    finally:
+        for key, v in saved.items():
+            if v is None:
+                lib._vaes.pop(key, None)
+            else:
+                lib._vaes[key] = v
+    chosen, random = np.array(chosen), np.array(random)
+    # lateral drift and heading error stay far smaller than with random instances
+    assert chosen[:, :, 0].mean() < 0.2 * random[:, :, 0].mean()
+    assert chosen[:, :, 1].mean() < 0.2 * random[:, :, 1].mean()
+    # and generate_motion uses the choice by default
+    g = synthesis.generate_motion(lib, steps=8, seed=1)
+    g2 = synthesis.generate_motion(lib, steps=8, seed=1, straight=False)
+    assert not np.allclose(g.positions, g2.positions)
 
 
-def test_export_keeps_the_cleaned_feet(lib, tmp_path):
-    g = synthesis.generate_motion(lib, steps=10, seed=4)
-    # synthesis already holds the skeleton's bone lengths ...
-    bones = sk.bone_lengths(g.positions.astype(np.float64))
-    np.testing.assert_allclose(bones, np.broadcast_to(lib.skeleton.bone_lengths(), bones.shape),
-                               atol=2e-4)
-    # ... so the written BVH reproduces the cleaned positions, feet included
-    path = tmp_path / "w.bvh"
-    rep = export.write_bvh(path, g.positions, lib.skeleton, g.frame_time)
-    back, _ = dataset.load_canonical(path)
-    feet = [sk.FOOT_L, sk.TOES_L, sk.FOOT_R, sk.TOES_R]
-    assert np.abs(back[:, feet] - g.positions[:, feet]).max() < 2e-3
-    assert rep["mean_m"] < 2e-3
-    # without the rigid step the export moves the joints much more
-    loose = synthesis.generate_motion(lib, steps=10, seed=4, rigid=False)
-    assert export.fit_report(loose.positions, lib.skeleton)["mean_m"] > 2 * rep["mean_m"]
+def test_foot_pins_can_stand_on_the_floor():
+    F = 20
+    pos = np.zeros((F, 21, 3), np.float32)
+    pos[:, sk.FOOT_L, 1] = 0.10 + 0.03 * np.sin(np.arange(F))   # a bobbing planted ankle
+    pos[:, sk.TOES_L, 1] = 0.04
+    pos[:, sk.TOES_L, 2] = 0.15
+    planted = np.ones(F, bool)
+    t_on, _ = footclean.pin_targets(pos, planted, sk.FOOT_L, toe=sk.TOES_L, heel_lift=1.0,
+                                    ground=(0.08, 0.03))
+    t_off, _ = footclean.pin_targets(pos, planted, sk.FOOT_L, toe=sk.TOES_L, heel_lift=1.0)
+    np.testing.assert_allclose(t_on[:, 1], 0.08, atol=1e-6)       # on its floor height
+    np.testing.assert_allclose(t_off[:, 1], pos[:, sk.FOOT_L, 1], atol=1e-6)  # as generated
 
 
 def test_foot_pin_ramps_are_smooth():

@@ -59,12 +59,16 @@ def _smooth(t: float) -> float:
 
 
 def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: int = DEFAULT_RAMP,
-                toe: Optional[int] = None, heel_lift: float = 0.02) -> Tuple[np.ndarray, np.ndarray]:
+                toe: Optional[int] = None, heel_lift: float = 0.02,
+                ground: Optional[Tuple[float, float]] = None) -> Tuple[np.ndarray, np.ndarray]:
     """Ankle targets (F, 3) and blend weights (F,) for one foot: during each planted
     interval the ankle holds its ground position until the heel lifts (ankle more than
     heel_lift above its lowest point in the interval), then the toe holds its position
-    and the ankle follows the generated foot orientation around it; heights stay as
-    generated; around the interval the pin's offset (anchor minus generated ankle at the
+    and the ankle follows the generated foot orientation around it. Heights: with
+    ``ground = (ankle_floor, toe_floor)`` the planted ankle stands at its floor height and,
+    once the heel lifts, the toe stands at its own (the step between the two fading over
+    a few frames), so a planted foot is on the ground; without it heights stay as
+    generated. Around the interval the pin's offset (target minus generated ankle at the
     interval's first / last frame) is carried along the generated foot's own motion and
     fades over `ramp` frames (smoothstep weights), so the foot leaves and meets the
     ground with its own velocity instead of being pulled towards a fixed point."""
@@ -82,31 +86,48 @@ def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: in
                 lift = low + int(above[0])
         w = np.sin(np.pi * (np.arange(lift) + 0.5) / max(lift, 1)) + 1e-3 if lift > 0 else None
         anchor = (ank[:lift, [0, 2]] * w[:, None]).sum(0) / w.sum() if lift > 0 else ank[0, [0, 2]]
-        xz = np.repeat(anchor[None], n, axis=0)
+        tgt = ank.copy()
+        tgt[:, [0, 2]] = anchor[None]
+        if ground is not None:
+            tgt[:lift, 1] = ground[0]
         if toe is not None and lift < n:
-            vec = (positions[start:end, toe] - positions[start:end, ankle])[:, [0, 2]].astype(np.float64)
-            toe_anchor = anchor + vec[lift]
-            xz[lift:] = toe_anchor - vec[lift:]
+            vec = (positions[start:end, toe] - positions[start:end, ankle]).astype(np.float64)
+            toe_anchor = anchor + vec[lift, [0, 2]]
+            tgt[lift:, 0] = toe_anchor[0] - vec[lift:, 0]
+            tgt[lift:, 2] = toe_anchor[1] - vec[lift:, 2]
+            if ground is not None:
+                pivot = ground[1] - vec[lift:, 1]
+                if lift > 0:   # fade the step from the flat foot's height to the pivot's
+                    k = np.arange(n - lift, dtype=np.float64)
+                    fade = np.array([1.0 - _smooth(min(x / (ramp + 1.0), 1.0)) for x in k])
+                    pivot += (ground[0] - pivot[0]) * fade
+                tgt[lift:, 1] = pivot
         lo, hi = max(0, start - ramp), min(F, end + ramp)
         for f in range(lo, hi):
             if start <= f < end:
-                wf, t = 1.0, xz[f - start]
+                wf, t = 1.0, tgt[f - start]
             elif f < start:   # the pin's offset at its first frame, fading out before it
                 wf = _smooth(1.0 - (start - f) / (ramp + 1.0))
-                t = positions[f, ankle, [0, 2]] + (xz[0] - ank[0, [0, 2]])
+                t = positions[f, ankle] + (tgt[0] - ank[0])
             else:             # ... and after its last frame: the foot keeps its own motion
                 wf = _smooth(1.0 - (f - end + 1) / (ramp + 1.0))
-                t = positions[f, ankle, [0, 2]] + (xz[-1] - ank[-1, [0, 2]])
+                t = positions[f, ankle] + (tgt[-1] - ank[-1])
             if wf > weights[f]:
                 weights[f] = wf
-                targets[f, 0], targets[f, 2] = t
-                targets[f, 1] = positions[f, ankle, 1]
+                targets[f] = t
     return targets.astype(np.float32), weights.astype(np.float32)
 
 
+#: percentile of a foot joint's height over the clip taken as its floor height
+FLOOR_PERCENTILE = 5.0
+
+
 def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[np.ndarray] = None,
-               ramp: int = DEFAULT_RAMP, primitives=None) -> Tuple[np.ndarray, dict]:
-    """Pin planted feet (``planted_mask``). bone_lengths: the skeleton's 20 bone lengths
+               ramp: int = DEFAULT_RAMP, primitives=None, on_ground: bool = False
+               ) -> Tuple[np.ndarray, dict]:
+    """Pin planted feet (``planted_mask``), on the ground (their floor heights: the
+    ``FLOOR_PERCENTILE`` of each foot joint's height; ``on_ground=False`` keeps the
+    generated heights). bone_lengths: the skeleton's 20 bone lengths
     (child 1..20; None: each frame's own). Returns (positions, stats): foot sliding (m/s,
     the standard measure of ``contacts.foot_sliding``) before and after, the sliding of
     the pinned contacts before/after, and the planted fraction."""
@@ -115,7 +136,9 @@ def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[
     out = pos.copy()
     for side, col in (("L", ct.LEFT), ("R", ct.RIGHT)):
         hip, knee, ankle, toe = pose.LEGS[side]
-        targets, weights = pin_targets(out, planted[:, col], ankle, ramp, toe=toe)
+        ground = (float(np.percentile(out[:, ankle, 1], FLOOR_PERCENTILE)),
+                  float(np.percentile(out[:, toe, 1], FLOOR_PERCENTILE))) if on_ground else None
+        targets, weights = pin_targets(out, planted[:, col], ankle, ramp, toe=toe, ground=ground)
         up = float(bone_lengths[knee - 1]) if bone_lengths is not None else 0.0
         low = float(bone_lengths[ankle - 1]) if bone_lengths is not None else 0.0
         out = pose.leg_ik(out, side, targets, weights, up, low)
