@@ -111,7 +111,7 @@ def test_without_a_path_the_walk_keeps_straight_ahead(lib):
     # and generate_motion uses the choice by default
     g = synthesis.generate_motion(lib, steps=8, seed=1)
     g2 = synthesis.generate_motion(lib, steps=8, seed=1, straight=False)
-    assert not np.allclose(g.positions, g2.positions)
+    assert g.positions.shape != g2.positions.shape or not np.allclose(g.positions, g2.positions)
 
 
 def test_foot_pins_can_stand_on_the_floor():
