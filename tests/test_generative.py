@@ -114,6 +114,24 @@ def test_without_a_path_the_walk_keeps_straight_ahead(lib):
     assert g.positions.shape != g2.positions.shape or not np.allclose(g.positions, g2.positions)
 
 
+def test_export_keeps_the_cleaned_feet(lib, tmp_path):
+    g = synthesis.generate_motion(lib, steps=10, seed=4)
+    # synthesis already holds the skeleton's bone lengths ...
+    bones = sk.bone_lengths(g.positions.astype(np.float64))
+    np.testing.assert_allclose(bones, np.broadcast_to(lib.skeleton.bone_lengths(), bones.shape),
+                               atol=2e-4)
+    # ... so the written BVH reproduces the cleaned positions, feet included
+    path = tmp_path / "w.bvh"
+    rep = export.write_bvh(path, g.positions, lib.skeleton, g.frame_time)
+    back, _ = dataset.load_canonical(path)
+    feet = [sk.FOOT_L, sk.TOES_L, sk.FOOT_R, sk.TOES_R]
+    assert np.abs(back[:, feet] - g.positions[:, feet]).max() < 2e-3
+    assert rep["mean_m"] < 2e-3
+    # without the rigid step the export moves the joints much more
+    loose = synthesis.generate_motion(lib, steps=10, seed=4, rigid=False)
+    assert export.fit_report(loose.positions, lib.skeleton)["mean_m"] > 2 * rep["mean_m"]
+
+
 def test_foot_pins_can_stand_on_the_floor():
     F = 20
     pos = np.zeros((F, 21, 3), np.float32)
@@ -217,4 +235,35 @@ def test_smoothing_is_calibrated_to_real_jerk(lib, tmp_path):
     meta["smoothing"] = {"neutral": "lots"}
     store.save(str(path), tensors, meta)
     with pytest.raises(ModelError, match="smoothing of 'neutral'"):
+        Library.load(path)
+
+
+def test_decoded_steps_carry_the_feature_space_residual(lib, tmp_path):
+    name = "walk_leftStance"
+    res = lib.residual(name)
+    clips = lib.primitives[name].clips
+    rec = np.asarray(lib.convae().reconstruct(np.ascontiguousarray(clips)))
+    np.testing.assert_allclose(res, (lib.denormalise(clips) - lib.denormalise(rec)).mean(0),
+                               atol=1e-4)
+    # a style's residual comes from its example's instances and is kept in the file
+    sres = lib.residual(name, "proud")
+    assert sres.shape == res.shape and not np.allclose(sres, res)
+    path = tmp_path / "r.lib"
+    lib.save(path)
+    np.testing.assert_array_equal(Library.load(path).residual(name, "proud"), sres)
+    # sampling adds it: the same latents decode to clips that differ by exactly it
+    rng_a, rng_b = np.random.default_rng(4), np.random.default_rng(4)
+    lat, _ = synthesis.sample_latents(lib, name, "proud", 3, rng_a)
+    with_res = synthesis._decode(lib, name, "proud", 3, 0, lat)
+    synthesis.RESIDUAL = False
+    try:
+        without = synthesis._decode(lib, name, "proud", 3, 0, lat)
+    finally:
+        synthesis.RESIDUAL = True
+    np.testing.assert_allclose(with_res - without, np.broadcast_to(sres, with_res.shape), atol=1e-5)
+    # a damaged residual is refused, naming it
+    tensors, meta = store.load(str(path))
+    tensors[f"cvae/proud/{name}/residual"] = np.ones((2, 2), np.float32)
+    store.save(str(path), tensors, meta)
+    with pytest.raises(ModelError, match="residual of shape"):
         Library.load(path)

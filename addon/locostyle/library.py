@@ -108,6 +108,10 @@ class StyleModel:
     posteriors: Dict[str, np.ndarray] = field(default_factory=dict)
     #: primitive -> (n,) seconds: the duration of each posterior's step in this style
     pool_durations: Dict[str, np.ndarray] = field(default_factory=dict)
+    #: primitive -> (window, 66) mean of (example instance - its autoencoder
+    #: reconstruction), un-normalised: the feature space's bias on this style, added to
+    #: every decoded step of the style (``Library.residual``)
+    residuals: Dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class Library:
@@ -212,6 +216,25 @@ class Library:
             self._vaes[key] = post
         return self._vaes[key]
 
+    def residual(self, primitive: str, style: str = NEUTRAL) -> Optional[np.ndarray]:
+        """(window, 66) correction added to the primitive's decoded steps in this style:
+        the mean of (real instance - its autoencoder reconstruction) over the style's
+        example instances (stored with the style) or, for neutral, over the training
+        clips (computed once); None where the library holds none."""
+        key = ("residual", primitive, style)
+        if key not in self._vaes:
+            if style != NEUTRAL:
+                self.check_style(style)
+                res = self.style_models[style].residuals.get(primitive)
+                if res is None and self.style_models[style].residuals:
+                    res = self.residual(primitive, NEUTRAL)
+            else:
+                clips = np.ascontiguousarray(self.primitives[primitive].clips, dtype=np.float32)
+                rec = np.asarray(self.convae().reconstruct(clips), dtype=np.float32)
+                res = (self.denormalise(clips) - self.denormalise(rec)).mean(axis=0)
+            self._vaes[key] = None if res is None else np.asarray(res, dtype=np.float32)
+        return self._vaes[key]
+
     def pool_durations(self, primitive: str, style: str = NEUTRAL) -> Optional[np.ndarray]:
         """Seconds of each step of the posterior pool (``posterior``) in this style, or None
         where the library does not hold them (then the training clips' durations shifted
@@ -288,6 +311,8 @@ class Library:
                 tensors[f"cvae/{sname}/{prim}/posterior"] = np.asarray(post, dtype=np.float32)
             for prim, d in s.pool_durations.items():
                 tensors[f"cvae/{sname}/{prim}/pool_durations"] = np.asarray(d, dtype=np.float32)
+            for prim, r in s.residuals.items():
+                tensors[f"cvae/{sname}/{prim}/residual"] = np.asarray(r, dtype=np.float32)
             style_meta[sname] = {"examples": list(s.examples), "alpha": float(s.alpha),
                                  "epochs": int(s.epochs), "seconds": float(s.seconds),
                                  "primitives": sorted(s.decoders),
@@ -376,6 +401,21 @@ class Library:
                     out[prim] = t
                 return out
 
+            def style_residuals(sname, prim_names):
+                out = {}
+                shape = (int(meta["convae"]["window"]), int(meta["convae"]["channels"]))
+                for prim in prim_names:
+                    t = tensors.get(f"cvae/{sname}/{prim}/residual")
+                    if t is None:
+                        continue
+                    t = np.asarray(t, dtype=np.float32)
+                    if t.shape != shape or not np.isfinite(t).all():
+                        raise ModelError(f"'{path}': style '{sname}', primitive '{prim}': "
+                                         f"residual of shape {t.shape}, expected {shape} "
+                                         "finite values")
+                    out[prim] = t
+                return out
+
             def pool_durations(sname, prim_names):
                 out = {}
                 for prim in prim_names:
@@ -405,6 +445,7 @@ class Library:
                     seconds=float(sm.get("seconds", 0.0)),
                     posteriors=style_posteriors(sname, sm["primitives"]),
                     pool_durations=pool_durations(sname, sm["primitives"]),
+                    residuals=style_residuals(sname, sm["primitives"]),
                     history={k: [float(x) for x in typed(v, list, f"style '{sname}' history")]
                              for k, v in typed(sm.get("history", {}), dict,
                                                f"style '{sname}' history").items()})

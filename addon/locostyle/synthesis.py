@@ -74,7 +74,16 @@ class GeneratedMotion:
 Z_MODES = ("posterior", "prior")
 DEFAULT_Z = "posterior"
 Z_TEMPERATURE = 2.0
+#: ... and for a style: its decoder, bent towards one example, narrows the variety of
+#: what it decodes (diversity ratios 0.4-0.75 at 2.0, 0.47-0.76 at 3.0: docs/quality.md)
+STYLE_Z_TEMPERATURE = 3.0
 
+
+#: add the feature space's mean reconstruction error of the style's real steps to its
+#: decoded steps (``Library.residual``): the autoencoder, learned from neutral walks,
+#: pulls styled steps towards neutral (the active example's own steps through it: FD
+#: 474 to real active walking, 126 with the correction; raw steps 120)
+RESIDUAL = True
 
 #: spread (log-seconds) of a step's duration around the duration of the training
 #: instance whose posterior it was drawn from
@@ -96,7 +105,8 @@ def sample_latents(library: Library, primitive: str, style: str, n: int,
     post = library.posterior(primitive, style)
     if post is None or len(post) == 0:
         return None, None
-    temperature = Z_TEMPERATURE if temperature is None else temperature
+    if temperature is None:
+        temperature = Z_TEMPERATURE if style == NEUTRAL else STYLE_Z_TEMPERATURE
     lat = post.shape[1] // 2
     i = rng.integers(0, post.shape[0], size=int(n)) if indices is None else \
         np.asarray(indices, dtype=np.int64) % post.shape[0]
@@ -115,7 +125,12 @@ def _decode(library: Library, primitive: str, style: str, n: int, seed: int,
     c = library.convae_config
     y = np.ascontiguousarray(x.reshape(n, c["window"] // 2, c["filters"]))
     clips = np.asarray(library.convae().decode(y), dtype=np.float32).reshape(n, c["window"], c["channels"])
-    return library.denormalise(clips)
+    clips = library.denormalise(clips)
+    if RESIDUAL:
+        res = library.residual(primitive, style)
+        if res is not None:
+            clips += res[None]
+    return clips
 
 
 def sample_clips(library: Library, primitive: str, style: str, n: int, seed: int,

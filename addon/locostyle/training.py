@@ -683,7 +683,13 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     histories: Dict[str, List[float]] = {}
     convae = lib.convae()
     pool_durations: Dict[str, np.ndarray] = {}
+    residuals: Dict[str, np.ndarray] = {}
+    all_examples = examples or style_instances(lib, motions, action)
     for k, p in enumerate(prims):
+        if p in all_examples:
+            raw = all_examples[p][0]
+            rec = lib.denormalise(np.asarray(convae.reconstruct(lib.normalise(raw))))
+            residuals[p] = (raw - rec).mean(axis=0).astype(np.float32)
         x = encode_clips(convae, lib.primitives[p].clips, st.threads)
         x_ex, d_ex = None, None
         if p in examples:
@@ -733,7 +739,8 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
                              decoders={p: v[-vae_decoder_size(lib.vae_config):] for p, v in params.items()},
                              durations=style_durations(lib, action, durs), target_source=sources,
                              seconds=time.perf_counter() - t_start, history=histories,
-                             posteriors=posteriors, pool_durations=pool_durations))
+                             posteriors=posteriors, pool_durations=pool_durations,
+                             residuals=residuals))
     lib.smoothing.pop(name, None)
     if st.calibrate_smoothing:
         from .calibration import calibrate_smoothing, pooled_jerk
