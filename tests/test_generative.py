@@ -142,7 +142,10 @@ def test_foot_pins_can_stand_on_the_floor():
     t_on, _ = footclean.pin_targets(pos, planted, sk.FOOT_L, toe=sk.TOES_L, heel_lift=1.0,
                                     ground=(0.08, 0.03))
     t_off, _ = footclean.pin_targets(pos, planted, sk.FOOT_L, toe=sk.TOES_L, heel_lift=1.0)
-    np.testing.assert_allclose(t_on[:, 1], 0.08, atol=1e-6)       # on its floor height
+    # no higher than the tolerance above its floor height, never raised
+    lim = 0.08 + footclean.GROUND_TOLERANCE
+    np.testing.assert_allclose(t_on[:, 1], np.minimum(pos[:, sk.FOOT_L, 1], lim), atol=1e-6)
+    assert (t_on[:, 1] < pos[:, sk.FOOT_L, 1] - 1e-3).any()
     np.testing.assert_allclose(t_off[:, 1], pos[:, sk.FOOT_L, 1], atol=1e-6)  # as generated
 
 

@@ -88,19 +88,19 @@ def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: in
         anchor = (ank[:lift, [0, 2]] * w[:, None]).sum(0) / w.sum() if lift > 0 else ank[0, [0, 2]]
         tgt = ank.copy()
         tgt[:, [0, 2]] = anchor[None]
-        if ground is not None:
-            tgt[:lift, 1] = ground[0]
+        if ground is not None:   # no higher than GROUND_TOLERANCE above the floor
+            tgt[:lift, 1] = np.minimum(tgt[:lift, 1], ground[0] + GROUND_TOLERANCE)
         if toe is not None and lift < n:
             vec = (positions[start:end, toe] - positions[start:end, ankle]).astype(np.float64)
             toe_anchor = anchor + vec[lift, [0, 2]]
             tgt[lift:, 0] = toe_anchor[0] - vec[lift:, 0]
             tgt[lift:, 2] = toe_anchor[1] - vec[lift:, 2]
             if ground is not None:
-                pivot = ground[1] - vec[lift:, 1]
+                pivot = np.minimum(ank[lift:, 1], ground[1] + GROUND_TOLERANCE - vec[lift:, 1])
                 if lift > 0:   # fade the step from the flat foot's height to the pivot's
                     k = np.arange(n - lift, dtype=np.float64)
                     fade = np.array([1.0 - _smooth(min(x / (ramp + 1.0), 1.0)) for x in k])
-                    pivot += (ground[0] - pivot[0]) * fade
+                    pivot += (tgt[lift - 1, 1] - pivot[0]) * fade
                 tgt[lift:, 1] = pivot
         lo, hi = max(0, start - ramp), min(F, end + ramp)
         for f in range(lo, hi):
@@ -120,14 +120,17 @@ def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: in
 
 #: percentile of a foot joint's height over the clip taken as its floor height
 FLOOR_PERCENTILE = 5.0
+#: with on_ground, a planted joint is lowered to at most this far above its floor (m)
+GROUND_TOLERANCE = 0.015
 
 
 def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[np.ndarray] = None,
-               ramp: int = DEFAULT_RAMP, primitives=None, on_ground: bool = False
+               ramp: int = DEFAULT_RAMP, primitives=None, on_ground: bool = True
                ) -> Tuple[np.ndarray, dict]:
-    """Pin planted feet (``planted_mask``), on the ground (their floor heights: the
-    ``FLOOR_PERCENTILE`` of each foot joint's height; ``on_ground=False`` keeps the
-    generated heights). bone_lengths: the skeleton's 20 bone lengths
+    """Pin planted feet (``planted_mask``), on the ground: a planted ankle (and, once the
+    heel lifts, the toe) no higher than ``GROUND_TOLERANCE`` above its floor height (the
+    ``FLOOR_PERCENTILE`` of its height over the clip); ``on_ground=False`` keeps the
+    generated heights. bone_lengths: the skeleton's 20 bone lengths
     (child 1..20; None: each frame's own). Returns (positions, stats): foot sliding (m/s,
     the standard measure of ``contacts.foot_sliding``) before and after, the sliding of
     the pinned contacts before/after, and the planted fraction."""
