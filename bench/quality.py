@@ -292,6 +292,80 @@ def fmt(r: dict) -> str:
     return s
 
 
+def _row(name, r):
+    return (f"| {name} | {r['jerk']:.0f} | {r['contact']:.2f} | {r['skate']:.1f} | "
+            f"{r['bone_cv']:.1f} | {r['fd']:.1f} | {r['target_frac']:.2f} | {r['diversity']:.2f} |")
+
+
+def _check(ok: bool) -> str:
+    return "yes" if ok else "**no**"
+
+
+def markdown(res: dict) -> str:
+    """The ladder and the acceptance tables of a quality.json, as Markdown."""
+    out = []
+    head = ("| rung | jerk m/s³ | planted | skate cm/s | bone CV % | FD to target | classified "
+            "as target | diversity |\n|---|---|---|---|---|---|---|---|")
+    if "ladder" in res:
+        out += ["Ladder: real held-out normal walks (straight and turning) through each stage, "
+                "judged against real normal walks and turns:", "", head]
+        out += [_row(k, v) for k, v in res["ladder"].items()]
+        out.append("")
+    if "neutral" in res:
+        out += ["Neutral library, 20 walks x 20 steps, judged against real normal walking:", "",
+                head]
+        out += [_row(k, v) for k, v in res["neutral"].items() if isinstance(v, dict)]
+        n = res["neutral"].get("R6 exported BVH")
+        if n:
+            out += ["", "| neutral criterion | target | measured | met |", "|---|---|---|---|",
+                    f"| FD to real normal walking | <= 50 | {n['fd']:.1f} | {_check(n['fd'] <= 50)} |",
+                    f"| classified normal | >= 95 % | {100 * n['target_frac']:.0f} % | {_check(n['target_frac'] >= 0.95)} |",
+                    f"| jerk | <= 1.5 x {n['real_jerk']:.0f} | {n['jerk']:.0f} | {_check(n['jerk'] <= 1.5 * n['real_jerk'])} |",
+                    f"| planted share | >= 0.85 x {n['real_contact']:.2f} | {n['contact']:.2f} | {_check(n['contact'] >= 0.85 * n['real_contact'])} |",
+                    f"| skate while planted | <= 1.3 x {n['real_skate']:.1f} | {n['skate']:.1f} | {_check(n['skate'] <= 1.3 * n['real_skate'])} |",
+                    f"| diversity ratio | 0.7-1.3 | {n['diversity']:.2f} | {_check(0.7 <= n['diversity'] <= 1.3)} |"]
+            p = res["neutral"].get("R6 path")
+            if p:
+                out.append(f"| along a 14 m S-bend path | same | FD {p['fd']:.1f}, jerk {p['jerk']:.0f}, "
+                           f"planted {p['contact']:.2f}, skate {p['skate']:.1f}, path error "
+                           f"{p['path_error_m']:.2f} m | |")
+        out.append("")
+    if res.get("styles"):
+        out += ["Styles, each from ONE example file, 20 walks x 20 steps, exported BVH, judged "
+                "against all real walks of the style (the copy check against the example):", "",
+                "| style | classified | FD target / neutral / real N-T | jerk (real) | planted (real) "
+                "| skate (real) | novelty | diversity | step s (example) | train s | criteria met |",
+                "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for st, r in res["styles"].items():
+            e = r["R6 exported BVH"]
+            nt = e["fd_real_neutral_to_target"]
+            crit = [e["target_frac"] >= 0.8, e["fd"] < e["fd_neutral"], e["fd"] <= 0.5 * nt,
+                    e["jerk"] <= 1.5 * e["real_jerk"], e["contact"] >= 0.85 * e["real_contact"],
+                    e["skate"] <= 1.3 * e["real_skate"], 0.6 <= e.get("novelty", 0) <= 1.6,
+                    0.6 <= e["diversity"] <= 1.4,
+                    abs(r["mean_step_s"] / r["example_step_s"] - 1) <= 0.1]
+            names = ["classified", "FD<neutral", "FD<=0.5NT", "jerk", "planted", "skate",
+                     "novelty", "diversity", "timing"]
+            miss = [nm for nm, ok in zip(names, crit) if not ok]
+            out.append(f"| {st} | {100 * e['target_frac']:.0f} % | {e['fd']:.0f} / {e['fd_neutral']:.0f} / {nt:.0f} "
+                       f"| {e['jerk']:.0f} ({e['real_jerk']:.0f}) | {e['contact']:.2f} ({e['real_contact']:.2f}) "
+                       f"| {e['skate']:.1f} ({e['real_skate']:.1f}) | {e.get('novelty', float('nan')):.2f} "
+                       f"| {e['diversity']:.2f} | {r['mean_step_s']:.3f} ({r['example_step_s']:.3f}) "
+                       f"| {r['style_seconds']:.0f} | {sum(crit)}/9" + (f" (not: {', '.join(miss)})" if miss else "") + " |")
+        out += ["", "Baked in Blender and read back from the saved .blend (R7), and along the path:", "",
+                "| style | R7 FD / jerk / planted / skate | path FD / jerk / planted / skate / error |",
+                "|---|---|---|---|"]
+        for st, r in [("neutral", res.get("neutral", {}))] + list(res["styles"].items()):
+            b = r.get("R7 Blender bake, read back from .blend")
+            p = r.get("R6 path")
+            if b or p:
+                bs = f"{b['fd']:.0f} / {b['jerk']:.0f} / {b['contact']:.2f} / {b['skate']:.1f}" if b else "-"
+                ps = (f"{p['fd']:.0f} / {p['jerk']:.0f} / {p['contact']:.2f} / {p['skate']:.1f} / "
+                      f"{p['path_error_m']:.2f} m") if p else "-"
+                out.append(f"| {st} | {bs} | {ps} |")
+    return "\n".join(out)
+
+
 def progress_printer():
     last = [0.0]
 
@@ -319,7 +393,11 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--work", default="/tmp/locostyle-quality")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--report", help="print the Markdown tables of an earlier --json and stop")
     args = ap.parse_args(argv)
+    if args.report:
+        print(markdown(json.loads(Path(args.report).read_text())))
+        return 0
     if not EVALUATOR.exists() or not MOCAP.is_dir():
         print(f"needs {EVALUATOR} and {MOCAP}; nothing to do")
         return 1
