@@ -1,13 +1,13 @@
 """A reduced motion-quality run on real capture (the full one: bench/quality.py).
 
 A small neutral library is trained on part of the shared normal walks (the paper's
-network sizes are cut down to keep the test to about a minute); walks are sampled and
+network sizes are cut down to keep the test to about 25 s); walks are sampled and
 exported as BVH, and the exported files are judged with the independent evaluator's
 definitions (``locostyle.evaluate``, checked against ../shared/eval in
-test_evaluate_metrics.py) against real normal walks that were not trained on. The
-margins are wider than the issue's acceptance figures (bench/RESULTS.md holds those, for
-the default library), but they fail for the motion the project produced before: jerk
-12x real, planted share 0.4x real, skating 3x real.
+test_evaluate_metrics.py) against real normal walks that were not trained on, with the
+acceptance criteria's own ratios (the full figures for the default library are in
+bench/RESULTS.md). The motion the project produced before failed all three: jerk 12x
+real, planted share 0.4x real, skating 3x real.
 """
 import numpy as np
 import pytest
@@ -55,7 +55,9 @@ def test_real_library_leaves_out_the_unseen_starts_and_stops(quality_run):
 def test_exported_walks_meet_the_physical_criteria(quality_run):
     _, gen, real = quality_run
     print("generated", gen, "real", real)
-    assert gen["jerk_m_s3"] <= 2.0 * real["jerk_m_s3"]
-    assert gen["contact_frac"] >= 0.75 * real["contact_frac"]
-    assert gen["skate_speed_cm_s"] <= 1.5 * real["skate_speed_cm_s"]
+    # the issue's acceptance criteria themselves (measured here: jerk 117 vs 108 real,
+    # planted 0.50 vs 0.52, skate 4.5 vs 7.7 cm/s)
+    assert gen["jerk_m_s3"] <= 1.5 * real["jerk_m_s3"]
+    assert gen["contact_frac"] >= 0.85 * real["contact_frac"]
+    assert gen["skate_speed_cm_s"] <= 1.3 * real["skate_speed_cm_s"]
     assert gen["bone_cv_max_pct"] < 0.01           # rigid bones in the written file
