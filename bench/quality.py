@@ -58,6 +58,8 @@ EVALUATOR = SHARED / "eval" / "evaluate.py"
 PY = "/usr/bin/python3"
 #: the held-out files are straight walks and turns: the ladder compares them with the same
 LADDER_CONTENT = "walk,walk-turn-left,walk-turn-right"
+#: the action judged (--action): "walk" or "run"; real files of that content are the reference
+ACTION = "walk"
 STYLES = ("active", "elderly", "exhausted", "feminine", "masculine", "youthful")
 
 
@@ -100,8 +102,9 @@ def write_set(folder: Path, clips, kind: str = "positions", skeleton=None) -> Pa
     return folder
 
 
-def evaluate(folder: Path, style: str = "normal", examples=(), content: str = "walk") -> dict:
+def evaluate(folder: Path, style: str = "normal", examples=(), content: str = None) -> dict:
     """Run the independent evaluator on a folder; the figures we report."""
+    content = content or ACTION
     out = folder.with_suffix(".eval.json")
     cmd = [PY, str(EVALUATOR), "--generated", str(folder), "--target-style", style,
            "--content", content, "--json", str(out)]
@@ -143,7 +146,7 @@ def _overlap_add(wins: np.ndarray, n_frames: int, starts) -> np.ndarray:
 
 def steps_of(m, lib: Library):
     """Primitive instances of a loaded motion: (name, (window, 66) clip, n_frames)."""
-    training.segment_motion(m, "walk")
+    training.segment_motion(m, ACTION)
     out = []
     for p in m.primitives:
         s, e = int(p.start), int(p.end)
@@ -212,13 +215,15 @@ def ladder(lib: Library, held, work: Path) -> dict:
     res = {}
     for name, clips in rungs.items():
         folder = work / ("ladder_" + name.split()[0])
-        res[name] = evaluate(write_set(folder, clips), content=LADDER_CONTENT)
+        res[name] = evaluate(write_set(folder, clips),
+                             content=LADDER_CONTENT if ACTION == "walk" else ACTION)
         print(f"  {name:45s} {fmt(res[name])}", flush=True)
     return res
 
 
 def generated(lib: Library, style: str, walks: int, steps: int, seed0: int = 1000, **kw):
-    return [synthesis.generate_motion(lib, style=style, steps=steps, seed=seed0 + k, **kw)
+    return [synthesis.generate_motion(lib, style=style, steps=steps, seed=seed0 + k, action=ACTION,
+                                      **kw)
             for k in range(walks)]
 
 
@@ -230,7 +235,7 @@ def blender_rung(lib: Library, style: str, walks: int, steps: int, folder: Path)
     cmd = [shutil.which("blender") or "blender", "-b", "--factory-startup", "--python-exit-code",
            "1", "--python-use-system-env", "--python", str(ROOT / "bench" / "quality_blender.py"),
            "--", "--library", str(lib.path), "--style", style, "--count", str(walks),
-           "--steps", str(steps), "--out", str(folder)]
+           "--steps", str(steps), "--out", str(folder), "--action", ACTION]
     r = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if r.returncode != 0 or "QUALITY_BLENDER" not in r.stdout:
         raise RuntimeError(f"Blender rung failed: {(r.stdout + r.stderr)[-3000:]}")
@@ -272,7 +277,7 @@ PATH = np.array([(0.0, 0.0), (0.0, 4.0), (1.0, 7.5), (0.0, 11.0), (0.0, 14.0)])
 
 def path_rung(lib: Library, work: Path, walks: int, style: str, target: str, examples=()) -> dict:
     """Walks along PATH (``generate_motion(path=...)``), exported as BVH."""
-    gens = [synthesis.generate_motion(lib, style=style, seed=2000 + k, path=PATH)
+    gens = [synthesis.generate_motion(lib, style=style, seed=2000 + k, path=PATH, action=ACTION)
             for k in range(walks)]
     folder = work / f"{style}_path"
     r = evaluate(write_set(folder, [(g.positions, g.frame_time) for g in gens], "export",
@@ -393,6 +398,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--work", default="/tmp/locostyle-quality")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--action", default="walk", choices=["walk", "run"])
     ap.add_argument("--report", help="print the Markdown tables of an earlier --json and stop")
     args = ap.parse_args(argv)
     if args.report:
@@ -401,10 +407,12 @@ def main(argv=None) -> int:
     if not EVALUATOR.exists() or not MOCAP.is_dir():
         print(f"needs {EVALUATOR} and {MOCAP}; nothing to do")
         return 1
+    global ACTION
+    ACTION = args.action
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     res = {"date": time.strftime("%Y-%m-%d %H:%M"), "load": os.getloadavg(), "args": vars(args)}
-    train_files, held = split()
+    train_files, held = split(action=ACTION)
     res["held_out"] = [Path(f).name for f in held]
     lib_path = Path(args.library)
     if args.train:
@@ -412,7 +420,8 @@ def main(argv=None) -> int:
                 "paper": training.TrainSettings.paper, "small": training.TrainSettings.small}
         st = make[args.preset](**json.loads(args.settings))
         t0 = time.perf_counter()
-        lib = training.train_library(train_files, lib_path, settings=st, progress=progress_printer())
+        lib = training.train_library(train_files, lib_path, action=ACTION, settings=st,
+                                     progress=progress_printer())
         res["library_seconds"] = time.perf_counter() - t0
         res["library_timings"] = {k: v for k, v in lib.timings.items() if isinstance(v, (int, float))}
         print(f"library trained in {res['library_seconds']:.0f} s: {res['library_timings']}")
@@ -425,7 +434,7 @@ def main(argv=None) -> int:
         if args.path:
             res["neutral"]["R6 path"] = path_rung(lib, work, args.walks, "neutral", "normal")
         t0 = time.perf_counter()
-        synthesis.generate_motion(lib, steps=1000, seed=7)
+        synthesis.generate_motion(lib, steps=1000, seed=7, action=ACTION)
         res["steps_1000_seconds"] = time.perf_counter() - t0
         print(f"  1,000 steps in {res['steps_1000_seconds']:.2f} s")
     if args.styles is not None:
@@ -434,9 +443,9 @@ def main(argv=None) -> int:
         shutil.copyfile(lib_path, styled)
         res["styles"] = {}
         for style in styles:
-            ex = MOCAP / f"dataset-2_walk_{style}_001.bvh"
+            ex = MOCAP / f"dataset-2_{ACTION}_{style}_001.bvh"
             t0 = time.perf_counter()
-            slib = training.add_style(styled, style, [ex])
+            slib = training.add_style(styled, style, [ex], action=ACTION)
             secs = time.perf_counter() - t0
             r = generated_rungs(slib, work, args.walks, args.steps, style=style, target=style,
                                 examples=[ex], blender=args.blender)
@@ -444,7 +453,7 @@ def main(argv=None) -> int:
                 r["R6 path"] = path_rung(slib, work, args.walks, style, style, [ex])
             r["style_seconds"] = secs
             m = training.load_motion(ex, slib.frame_time)
-            training.segment_motion(m, "walk")
+            training.segment_motion(m, ACTION)
             r["example_step_s"] = float(np.mean([(p.end - p.start) * m.frame_time
                                                  for p in m.primitives]))
             print(f"  {style}: trained in {secs:.0f} s; mean step {r['mean_step_s']:.3f} s "

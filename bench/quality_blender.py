@@ -29,6 +29,7 @@ def main():
     ap.add_argument("--count", type=int, default=20)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--action", default="walk")
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
     import locostyle.blender as lsb
@@ -40,7 +41,7 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
     rigs = lsb.generate(library=a.library, style=a.style, count=a.count, layout="LINE",
                         spacing=2.0, seed=a.seed, steps=a.steps, body=False, bake=True,
-                        remove_drivers=True)
+                        remove_drivers=True, action=a.action)
     names = [r.name for r in rigs]
     blend = out / "bake.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
