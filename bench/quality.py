@@ -52,6 +52,9 @@ from locostyle import skeleton as sk  # noqa: E402
 from locostyle.library import Library  # noqa: E402
 from locostyle.stitching import stitch  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from acceptance import progress_printer  # noqa: E402  (progress lines of a training)
+
 SHARED = ROOT.parent / "shared"
 MOCAP = SHARED / "mocap" / "bandai-namco-2"
 EVALUATOR = SHARED / "eval" / "evaluate.py"
@@ -369,18 +372,6 @@ def markdown(res: dict) -> str:
                       f"{p['path_error_m']:.2f} m") if p else "-"
                 out.append(f"| {st} | {bs} | {ps} |")
     return "\n".join(out)
-
-
-def progress_printer():
-    last = [0.0]
-
-    def cb(stage, fraction, message):
-        now = time.perf_counter()
-        if now - last[0] > 30 or "done" in message:
-            last[0] = now
-            print("   ", message, flush=True)
-        return False
-    return cb
 
 
 def main(argv=None) -> int:

@@ -204,7 +204,7 @@ def test_style_pool_round_trips_and_is_validated(lib, tmp_path):
     p = sorted(s.posteriors)[0]
     tensors[f"cvae/proud/{p}/pool_durations"] = np.ones(3, np.float32)
     store.save(str(path), tensors, meta)
-    with pytest.raises(ModelError, match="pool durations do not match"):
+    with pytest.raises(ModelError, match="pool_durations tensor of shape"):
         Library.load(path)
 
 
@@ -268,5 +268,5 @@ def test_decoded_steps_carry_the_feature_space_residual(lib, tmp_path):
     tensors, meta = store.load(str(path))
     tensors[f"cvae/proud/{name}/residual"] = np.ones((2, 2), np.float32)
     store.save(str(path), tensors, meta)
-    with pytest.raises(ModelError, match="residual of shape"):
+    with pytest.raises(ModelError, match="residual tensor of shape"):
         Library.load(path)

@@ -386,50 +386,44 @@ class Library:
                 return dec.reshape(-1)
 
             lat = int(meta["vae"]["latent"])
+            win_shape = (int(meta["convae"]["window"]), int(meta["convae"]["channels"]))
+
+            def style_tensors(sname, prim_names, what, valid, expected):
+                """{prim: tensor} of a style's optional per-primitive tensors 'what'
+                (float32), each checked by valid(prim, t); ModelError naming it."""
+                out = {}
+                for prim in prim_names:
+                    t = tensors.get(f"cvae/{sname}/{prim}/{what}")
+                    if t is None:
+                        continue
+                    t = np.asarray(t, dtype=np.float32)
+                    if not valid(prim, t):
+                        raise ModelError(f"'{path}': style '{sname}', primitive '{prim}': "
+                                         f"{what} tensor of shape {t.shape}, expected "
+                                         f"{expected(prim)}")
+                    out[prim] = t.reshape(-1) if what == "pool_durations" else t
+                return out
 
             def style_posteriors(sname, prim_names):
-                out = {}
-                for prim in prim_names:
-                    t = tensors.get(f"cvae/{sname}/{prim}/posterior")
-                    if t is None:
-                        continue
-                    t = np.asarray(t, dtype=np.float32)
-                    if t.ndim != 2 or t.shape[1] != 2 * lat or not np.isfinite(t).all():
-                        raise ModelError(f"'{path}': style '{sname}', primitive '{prim}': "
-                                         f"posterior tensor of shape {t.shape}, expected "
-                                         f"(n, {2 * lat}) finite values")
-                    out[prim] = t
-                return out
+                return style_tensors(
+                    sname, prim_names, "posterior",
+                    lambda _, t: t.ndim == 2 and t.shape[1] == 2 * lat and np.isfinite(t).all(),
+                    lambda _: f"(n, {2 * lat}) finite values")
 
             def style_residuals(sname, prim_names):
-                out = {}
-                shape = (int(meta["convae"]["window"]), int(meta["convae"]["channels"]))
-                for prim in prim_names:
-                    t = tensors.get(f"cvae/{sname}/{prim}/residual")
-                    if t is None:
-                        continue
-                    t = np.asarray(t, dtype=np.float32)
-                    if t.shape != shape or not np.isfinite(t).all():
-                        raise ModelError(f"'{path}': style '{sname}', primitive '{prim}': "
-                                         f"residual of shape {t.shape}, expected {shape} "
-                                         "finite values")
-                    out[prim] = t
-                return out
+                return style_tensors(
+                    sname, prim_names, "residual",
+                    lambda _, t: t.shape == win_shape and np.isfinite(t).all(),
+                    lambda _: f"{win_shape} finite values")
 
             def pool_durations(sname, prim_names):
-                out = {}
-                for prim in prim_names:
-                    t = tensors.get(f"cvae/{sname}/{prim}/pool_durations")
-                    if t is None:
-                        continue
-                    t = np.asarray(t, dtype=np.float32).reshape(-1)
+                def n_post(prim):
                     post = tensors.get(f"cvae/{sname}/{prim}/posterior")
-                    if post is None or len(t) != len(post) or not (t > 0).all():
-                        raise ModelError(f"'{path}': style '{sname}', primitive '{prim}': "
-                                         f"{len(t)} pool durations do not match its posterior "
-                                         "or are not positive")
-                    out[prim] = t
-                return out
+                    return -1 if post is None else len(post)
+                return style_tensors(
+                    sname, prim_names, "pool_durations",
+                    lambda prim, t: t.size == n_post(prim) and bool((t > 0).all()),
+                    lambda prim: f"({n_post(prim)},) positive seconds, one per posterior")
 
             for sname, sm in meta["styles"].items():
                 styles[sname] = StyleModel(
