@@ -612,12 +612,6 @@ def style_instances(lib: Library, motions: List[LoadedMotion], action: str
     return out
 
 
-def style_shift(lib: Library, action: str, durs: Dict[str, List[float]], name: str) -> float:
-    """The style's log-duration shift of one primitive against the neutral model."""
-    model = style_durations(lib, action, durs)[name]
-    return float(model.mean - lib.primitives[name].duration.mean)
-
-
 def style_durations(lib: Library, action: str, durs: Dict[str, List[float]]) -> Dict[str, DurationModel]:
     """The style's timing: its own instances where seen (neutral spread), elsewhere the
     neutral model shifted by the style's mean log-duration ratio."""
@@ -669,6 +663,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     prog.begin("targets")
     targets, sources, durs = style_targets(lib, motions, action, target_mode)
     examples = style_instances(lib, motions, action) if st.style_example_share > 0 else {}
+    timing = style_durations(lib, action, durs)
     prog.end("targets")
 
     prog.begin("cvae")
@@ -723,7 +718,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
         if st.style_pool in ("neutral", "both") or x_ex is None:
             pool.append(x)
             pool_d.append(np.asarray(lib.primitives[p].durations, dtype=np.float32)
-                          * np.float32(math.exp(style_shift(lib, action, durs, p))))
+                          * np.float32(math.exp(timing[p].mean - lib.primitives[p].duration.mean)))
         if st.style_pool in ("example", "both") and x_ex is not None:
             pool.append(x_ex)
             pool_d.append(d_ex)
@@ -737,7 +732,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     lib.set_style(StyleModel(name=name, examples=[os.path.basename(os.fspath(f)) for f in example_files],
                              alpha=alpha, epochs=epochs,
                              decoders={p: v[-vae_decoder_size(lib.vae_config):] for p, v in params.items()},
-                             durations=style_durations(lib, action, durs), target_source=sources,
+                             durations=timing, target_source=sources,
                              seconds=time.perf_counter() - t_start, history=histories,
                              posteriors=posteriors, pool_durations=pool_durations,
                              residuals=residuals))
