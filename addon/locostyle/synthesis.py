@@ -10,21 +10,27 @@
    ``consistent`` applied), so slow, short-stepping styles take more steps; when the walk
    is about to end with more than an end step and a steady step of path left, it inserts
    another pair of steady steps first;
-2. every step is sampled from its (C)VAE: z ~ N(0, I) -> VAE decoder -> conv decoder ->
-   un-normalise (``sample_clips``), and gets a duration from the style's duration model;
-   without a path, all steps of one primitive are drawn in one batched call;
+2. every step is sampled from its (C)VAE: z drawn around the posterior of one of its
+   training steps (the aggregate posterior, ``sample_latents``; ``z="prior"`` is the paper's
+   z ~ N(0, I), measured off the data) -> VAE decoder -> conv decoder -> un-normalise, plus
+   the style's feature-space residual (``sample_steps``); the step keeps that training
+   step's duration (shifted by the style's timing); without a path, of 16 training steps
+   drawn the one that keeps the walk straight ahead is used (``straight_indices``), and all
+   steps of one primitive are decoded in one batched call;
 3. along a path, each step draws ``candidates`` samples (default 300, one batched call)
    and keeps the one whose root ends closest to where the walk should be on the path
    (the path point a proportional share of the remaining length ahead), facing along it;
    optionally (``consistent=True``) each clip's root velocities are scaled so that over its
    sampled duration the root travels as far as the stance foot moves back in the body
-   frame (``consistent_velocities``); measured on the acceptance library it lowers
-   cleaned sliding only from 5.4 to 4.2 cm/s but slows the walk from 0.89 to 0.62 m/s
-   (most raw sliding comes from the autoencoder's reconstruction), so it is off by default;
+   frame (``consistent_velocities``);
 4. each clip is resampled from the window length to its duration and stitched in feature
-   space (``stitching``), integrated into world positions (``features_to_positions``)
-   from the path start (or the origin facing +Z);
-5. feet are cleaned (``footclean``): contacts pinned with two-bone leg IK.
+   space (``stitching``: pose and velocity jumps spread over 10 frames on both sides),
+   smoothed by the style's calibrated width (``Library.smoothing``), integrated into world
+   positions (``features_to_positions``) from the path start (or the origin facing +Z);
+5. the positions are put on the skeleton's bone lengths (rotations fitted, FK: what the
+   BVH export and the bake hold) and the feet cleaned (``footclean``): contacts pinned on
+   the ground with two-bone leg IK. docs/quality.md gives the measurements behind each
+   step.
 """
 from __future__ import annotations
 
