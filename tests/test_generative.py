@@ -85,11 +85,11 @@ def test_without_a_path_the_walk_keeps_straight_ahead(lib):
     saved = {}
     for name in set(walk):
         key = ("geometry", name, "neutral")
-        saved[key] = lib._vaes.get(key)
+        saved[key] = lib._derived.get(key)
         n = len(lib.posterior(name))
         dh = np.resize(np.array([-0.3, 0.0, 0.3, 0.15, -0.15]), n)
         end = np.stack([0.6 * np.sin(dh / 2), 0.6 * np.cos(dh / 2)], axis=1)
-        lib._vaes[key] = (end, dh)
+        lib._derived[key] = (end, dh)
     try:
         chosen, random = [], []
         for seed in range(8):
@@ -101,9 +101,9 @@ def test_without_a_path_the_walk_keeps_straight_ahead(lib):
     finally:
         for key, v in saved.items():
             if v is None:
-                lib._vaes.pop(key, None)
+                lib._derived.pop(key, None)
             else:
-                lib._vaes[key] = v
+                lib._derived[key] = v
     chosen, random = np.array(chosen), np.array(random)
     # lateral drift and heading error stay far smaller than with random instances
     assert chosen[:, :, 0].mean() < 0.2 * random[:, :, 0].mean()

@@ -141,7 +141,9 @@ class Library:
         self.smoothing: Dict[str, float] = dict(smoothing or {})
         self.path: Optional[str] = None
         self._convae = None
-        self._vaes: Dict[tuple, object] = {}
+        #: models and values derived from the file's tensors, built once on first use
+        #: (``derived``): (primitive, style) -> (C)VAE, (what, primitive, style) -> array
+        self._derived: Dict[tuple, object] = {}
 
     # -- properties --------------------------------------------------------------------
     @property
@@ -180,10 +182,16 @@ class Library:
             self._convae = m
         return self._convae
 
+    def derived(self, key: tuple, make):
+        """The value derived under key (the last item a style name), built by make() the
+        first time; replacing a style drops its values."""
+        if key not in self._derived:
+            self._derived[key] = make()
+        return self._derived[key]
+
     def vae(self, primitive: str, style: str = NEUTRAL):
         """The (C)VAE of a primitive in a style (the neutral VAE for "neutral")."""
-        key = (primitive, style)
-        if key not in self._vaes:
+        def make():
             if primitive not in self.primitives:
                 raise ValueError(f"library has no primitive '{primitive}'; it has "
                                  f"{sorted(self.primitives)}")
@@ -196,33 +204,29 @@ class Library:
                 params = np.array(params, dtype=np.float32, copy=True)
                 n_dec = vae_decoder_size(self.vae_config)
                 params[-n_dec:] = np.asarray(decoders[primitive]).reshape(-1)[-n_dec:]
-            self._vaes[key] = make_vae(self.vae_config, params)
-        return self._vaes[key]
+            return make_vae(self.vae_config, params)
+        return self.derived((primitive, style), make)
 
     def posterior(self, primitive: str, style: str = NEUTRAL) -> Optional[np.ndarray]:
         """(n, 2 * latent) posterior (mu | logvar) of the primitive's training clips under
         the style's (C)VAE encoder, or None where the library does not hold it (a style
         added by an older LocoStyle). The neutral one is computed once from the clips."""
-        key = ("posterior", primitive, style)
-        if key not in self._vaes:
+        def make():
             if style != NEUTRAL:
                 self.check_style(style)
-                post = self.style_models[style].posteriors.get(primitive)
-            else:
-                p = self.primitives[primitive]
-                y = np.asarray(self.convae().encode(np.ascontiguousarray(p.clips, dtype=np.float32)))
-                mu, logvar = self.vae(primitive).encode(y.reshape(y.shape[0], -1))
-                post = np.concatenate([mu, logvar], axis=1).astype(np.float32)
-            self._vaes[key] = post
-        return self._vaes[key]
+                return self.style_models[style].posteriors.get(primitive)
+            p = self.primitives[primitive]
+            y = np.asarray(self.convae().encode(np.ascontiguousarray(p.clips, dtype=np.float32)))
+            mu, logvar = self.vae(primitive).encode(y.reshape(y.shape[0], -1))
+            return np.concatenate([mu, logvar], axis=1).astype(np.float32)
+        return self.derived(("posterior", primitive, style), make)
 
     def residual(self, primitive: str, style: str = NEUTRAL) -> Optional[np.ndarray]:
         """(window, 66) correction added to the primitive's decoded steps in this style:
         the mean of (real instance - its autoencoder reconstruction) over the style's
         example instances (stored with the style) or, for neutral, over the training
         clips (computed once); None where the library holds none."""
-        key = ("residual", primitive, style)
-        if key not in self._vaes:
+        def make():
             if style != NEUTRAL:
                 self.check_style(style)
                 res = self.style_models[style].residuals.get(primitive)
@@ -232,8 +236,8 @@ class Library:
                 clips = np.ascontiguousarray(self.primitives[primitive].clips, dtype=np.float32)
                 rec = np.asarray(self.convae().reconstruct(clips), dtype=np.float32)
                 res = (self.denormalise(clips) - self.denormalise(rec)).mean(axis=0)
-            self._vaes[key] = None if res is None else np.asarray(res, dtype=np.float32)
-        return self._vaes[key]
+            return None if res is None else np.asarray(res, dtype=np.float32)
+        return self.derived(("residual", primitive, style), make)
 
     def pool_durations(self, primitive: str, style: str = NEUTRAL) -> Optional[np.ndarray]:
         """Seconds of each step of the posterior pool (``posterior``) in this style, or None
@@ -261,7 +265,7 @@ class Library:
         if style.name == NEUTRAL:
             raise ValueError("'neutral' is the library's own style and cannot be replaced")
         self.style_models[style.name] = style
-        self._vaes = {k: v for k, v in self._vaes.items() if style.name not in (k[1], k[-1])}
+        self._derived = {k: v for k, v in self._derived.items() if k[-1] != style.name}
 
     # -- info --------------------------------------------------------------------------
     def info(self) -> dict:

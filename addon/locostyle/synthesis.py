@@ -220,9 +220,7 @@ def instance_geometry(library: Library, primitive: str, style: str = NEUTRAL
     """(end displacement (n, 2) in the step's start frame, heading change (n,)) of each
     step of the primitive's latent pool (``Library.posterior``): its posterior mean
     decoded and played over the pool's duration (cached on the library)."""
-    key = ("geometry", primitive, style)
-    cache = library._vaes
-    if key not in cache:
+    def make():
         post = library.posterior(primitive, style)
         lat = post.shape[1] // 2
         clips = _decode(library, primitive, style, len(post), 0,
@@ -231,8 +229,8 @@ def instance_geometry(library: Library, primitive: str, style: str = NEUTRAL
         if d is None or len(d) != len(post):
             d = np.full(len(post), math.exp(library.duration_model(primitive, style).mean))
         _, end, head = integrate_root(clips, d, (0.0, 0.0), 0.0)
-        cache[key] = (end, head)
-    return cache[key]
+        return end, head
+    return library.derived(("geometry", primitive, style), make)
 
 
 def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Generator,

@@ -501,11 +501,7 @@ def train_library(files: Sequence, out_path, action: str = "walk",
         training_files=[os.path.basename(m.path) for m in motions])
     lib._convae = convae
     if st.calibrate_smoothing:
-        from .calibration import calibrate_smoothing, pooled_jerk
-        real_jerk = pooled_jerk([(m.positions, m.frame_time) for m in motions])
-        lib.smoothing[NEUTRAL], measured = calibrate_smoothing(lib, NEUTRAL, real_jerk, action)
-        prog.timings["smoothing"] = {"target_jerk": round(real_jerk, 1),
-                                     **{str(k): round(v, 1) for k, v in measured.items()}}
+        prog.timings["smoothing"] = _calibrate(lib, NEUTRAL, motions, action)
     lib.timings = dict(prog.timings)
     lib.timings["autoencoder_final_loss"] = float(np.asarray(ae_hist).reshape(-1)[-1]) if len(ae_hist) else float("nan")
     lib.timings["segmentation_failures"] = failed[:20]
@@ -516,6 +512,15 @@ def train_library(files: Sequence, out_path, action: str = "walk",
     except Cancelled:
         pass  # the file is already written: a cancel now comes too late and is ignored
     return lib
+
+
+def _calibrate(lib: Library, style: str, motions: List[LoadedMotion], action: str) -> dict:
+    """Set lib.smoothing[style] to the width whose samples have the jerk of `motions`
+    (locostyle.calibration); returns the target and the jerk measured per width."""
+    from .calibration import calibrate_smoothing, pooled_jerk
+    real_jerk = pooled_jerk([(m.positions, m.frame_time) for m in motions])
+    lib.smoothing[style], measured = calibrate_smoothing(lib, style, real_jerk, action)
+    return {"target_jerk": round(real_jerk, 1), **{str(k): round(v, 1) for k, v in measured.items()}}
 
 
 class _SubProgress:
@@ -662,10 +667,12 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     prog.end("load")
     prog.begin("targets")
     targets, sources, durs = style_targets(lib, motions, action, target_mode)
-    examples = style_instances(lib, motions, action) if st.style_example_share > 0 else {}
+    examples = style_instances(lib, motions, action)
     timing = style_durations(lib, action, durs)
     prog.end("targets")
 
+    if st.style_loss not in ("batch", "sample"):
+        raise ValueError(f"style_loss must be 'batch' or 'sample', got {st.style_loss!r}")
     prog.begin("cvae")
     from . import nn
     t = lib.convae_config["window"] // 2
@@ -679,15 +686,14 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     convae = lib.convae()
     pool_durations: Dict[str, np.ndarray] = {}
     residuals: Dict[str, np.ndarray] = {}
-    all_examples = examples or style_instances(lib, motions, action)
     for k, p in enumerate(prims):
-        if p in all_examples:
-            raw = all_examples[p][0]
+        if p in examples:
+            raw = examples[p][0]
             rec = lib.denormalise(np.asarray(convae.reconstruct(lib.normalise(raw))))
             residuals[p] = (raw - rec).mean(axis=0).astype(np.float32)
         x = encode_clips(convae, lib.primitives[p].clips, st.threads)
         x_ex, d_ex = None, None
-        if p in examples:
+        if p in examples and st.style_example_share > 0:
             x_ex = encode_clips(convae, lib.normalise(examples[p][0]), st.threads)
             d_ex = np.asarray(examples[p][1], dtype=np.float32)
         x_train = x
@@ -701,8 +707,6 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
             reps = max(1, int(round(share / (1.0 - share) * len(x) / len(x_ex))))
             x_train = np.ascontiguousarray(np.concatenate([x] + [x_ex] * reps), dtype=np.float32)
         vae = make_vae(lib.vae_config, lib.primitives[p].params, seed=st.seed)
-        if st.style_loss not in ("batch", "sample"):
-            raise ValueError(f"style_loss must be 'batch' or 'sample', got {st.style_loss!r}")
         target = nn.StyleTarget(gram=targets[p], time=t, alpha=alpha,
                                 prior_samples=st.prior_samples,
                                 batch_mean=st.style_loss == "batch")
@@ -738,9 +742,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
                              residuals=residuals))
     lib.smoothing.pop(name, None)
     if st.calibrate_smoothing:
-        from .calibration import calibrate_smoothing, pooled_jerk
-        real_jerk = pooled_jerk([(m.positions, m.frame_time) for m in motions])
-        lib.smoothing[name], _ = calibrate_smoothing(lib, name, real_jerk, action)
+        _calibrate(lib, name, motions, action)
     lib.save(library_path)
     try:
         prog.end("save")
