@@ -48,15 +48,16 @@ def test_demo_writes_every_output(demo_out):
 def test_blend_holds_baked_armatures_in_the_styles(demo_out, tmp_path):
     out, _ = demo_out
     script = tmp_path / "inspect.py"
-    script.write_text(r'''
-import bpy, json, sys
+    script.write_text(f"import sys; sys.path.insert(0, {str(ROOT / 'addon')!r})\n" + r'''
+import bpy, json
+from locostyle.blender import compat
 scene = bpy.context.scene
 rows = []
 for obj in bpy.data.objects:
     if obj.type != 'ARMATURE':
         continue
     act = obj.animation_data.action if obj.animation_data else None
-    frames = [kp.co[0] for fc in act.fcurves for kp in fc.keyframe_points] if act else []
+    frames = [kp.co[0] for fc in compat.fcurves(act) for kp in fc.keyframe_points] if act else []
     ls_constraints = sum(1 for pb in obj.pose.bones for c in pb.constraints if c.name.startswith("LS "))
     hips = obj.pose.bones["Hips"]
     scene.frame_set(scene.frame_start)
@@ -66,7 +67,7 @@ for obj in bpy.data.objects:
     b = obj.matrix_world @ hips.head
     rows.append({"name": obj.name, "style": obj.get("locostyle_style"),
                  "action": act.name if act else None,
-                 "fcurves": len(act.fcurves) if act else 0,
+                 "fcurves": len(compat.fcurves(act)),
                  "first": min(frames) if frames else None, "last": max(frames) if frames else None,
                  "ls_constraints": ls_constraints, "moved": (b - a).length, "head_z": z0,
                  "bones": len(obj.pose.bones)})

@@ -7,7 +7,7 @@ import numpy as np
 
 import blutil
 from locostyle import bvh, skeleton as sk
-from locostyle.blender import armature as arm, bone_maps, crowd, operators, rig
+from locostyle.blender import armature as arm, bone_maps, compat, crowd, operators, rig
 
 NAMES = list(sk.CANONICAL_JOINTS)
 
@@ -40,7 +40,7 @@ def test_rig_and_bake_follow_capture_positions():
     assert not any(c.name.startswith("LS ") for pb in obj.pose.bones for c in pb.constraints)
     assert not [o for o in bpy.data.objects if o.get("locostyle_target")]
     action = obj.animation_data.action
-    assert action is not None and len({fc.data_path for fc in action.fcurves}) == 2 * len(NAMES)
+    assert action is not None and len({fc.data_path for fc in compat.fcurves(action)}) == 2 * len(NAMES)
     err = blutil.joint_errors(obj, blutil.expected_world(character, positions), 1, NAMES)
     assert err.max() < 0.005, f"baked joints off by {err.max():.4f} m (per joint {err.max(axis=0)})"
 
@@ -65,7 +65,7 @@ def test_tiny_library_three_characters_baked():
         assert abs(root.location.x - (i - 1) * 2.0) < 1e-6
         action = obj.animation_data.action
         assert action is not None
-        rot = action.fcurves.find('pose.bones["LowerLeg_L"].rotation_quaternion', index=0)
+        rot = compat.find_fcurve(action, 'pose.bones["LowerLeg_L"].rotation_quaternion', 0)
         sampled = synthesis.generate_motion(lib, style="proud", steps=6, seed=5 + i).positions
         assert len(rot.keyframe_points) in (1, len(sampled))
         character = rig.Character(root.name, obj.name, [])
@@ -84,8 +84,8 @@ def test_tiny_library_three_characters_baked():
                                                             sampled), start, NAMES)
     assert err.max() < 0.005, f"direct bake: joints off by {err.max():.4f} m"
     # the three characters do not walk identically
-    a = np.array(rigs[0].animation_data.action.fcurves[5].keyframe_points[10].co)
-    b = np.array(rigs[1].animation_data.action.fcurves[5].keyframe_points[10].co)
+    a = np.array(compat.fcurves(rigs[0].animation_data.action)[5].keyframe_points[10].co)
+    b = np.array(compat.fcurves(rigs[1].animation_data.action)[5].keyframe_points[10].co)
     assert not np.allclose(a, b)
 
 

@@ -5,7 +5,7 @@ import bpy
 
 import blutil
 from locostyle import bvh
-from locostyle.blender import armature as arm
+from locostyle.blender import armature as arm, compat
 
 
 def _size(positions):
@@ -50,7 +50,7 @@ def test_written_bvh_with_odd_channel_orders():
     assert abs(arm_l.col[1].z) < 0.7 and arm_l.col[2].z > 0.5
     # one key per frame on animated channels
     action = obj.animation_data.action
-    fc = action.fcurves.find('pose.bones["spine"].rotation_euler', index=1)
+    fc = compat.find_fcurve(action, 'pose.bones["spine"].rotation_euler', 1)
     assert len(fc.keyframe_points) == 48
     _check_heads(obj, back, 0.01)
 
@@ -65,13 +65,13 @@ def test_quaternion_keys_and_sampled_keys_match_fk():
     back = bvh.read(path)
     assert bpy.ops.locostyle.import_bvh(filepath=str(path), units='CM', rotation_mode='QUATERNION') == {'FINISHED'}
     obj = bpy.data.objects["layouts"]
-    fc = obj.animation_data.action.fcurves.find('pose.bones["spine"].rotation_quaternion', index=0)
+    fc = compat.find_fcurve(obj.animation_data.action, 'pose.bones["spine"].rotation_quaternion', 0)
     assert fc is not None and len(fc.keyframe_points) == 40
     _check_heads(obj, back, 0.01)
     bpy.data.objects.remove(obj)
     assert bpy.ops.locostyle.import_bvh(filepath=str(path), units='CM', key_layout='SAMPLES') == {'FINISHED'}
     obj = bpy.data.objects["layouts"]
-    fc = obj.animation_data.action.fcurves.find('pose.bones["spine"].rotation_euler', index=1)
+    fc = compat.find_fcurve(obj.animation_data.action, 'pose.bones["spine"].rotation_euler', 1)
     assert len(fc.keyframe_points) == 0 and len(fc.sampled_points) == 40
     assert fc.sampled_points[0].co[0] == 1.0 and fc.sampled_points[39].co[0] == 40.0
     # between two frames a sampled curve interpolates linearly, like linear keys
@@ -132,8 +132,8 @@ def test_default_keys_are_editable_linear_keyframes():
     bvh.write(path, motion)
     assert bpy.ops.locostyle.import_bvh(filepath=str(path), units='CM') == {'FINISHED'}
     action = bpy.data.objects["editable"].animation_data.action
-    varying = [fc for fc in action.fcurves if len(fc.keyframe_points) > 1]
-    assert varying and all(len(fc.sampled_points) == 0 for fc in action.fcurves)
+    varying = [fc for fc in compat.fcurves(action) if len(fc.keyframe_points) > 1]
+    assert varying and all(len(fc.sampled_points) == 0 for fc in compat.fcurves(action))
     for fc in varying:
         points = fc.keyframe_points
         n = len(points)

@@ -12,7 +12,7 @@ import bpy
 import numpy as np
 
 from . import armature as arm
-from . import keys
+from . import compat, keys
 from .mathutil import invert_rigid, matrices_to_quaternions
 
 
@@ -55,8 +55,7 @@ def write_basis_action(obj: bpy.types.Object, basis: np.ndarray, frame_start: in
     location_tol = 1e-6 * size if location_tol is None else location_tol
     quats = keys.continuous_quaternions(matrices_to_quaternions(basis[:, :, :3, :3]))
     loc = basis[:, :, :3, 3]
-    action = bpy.data.actions.new(name or f"{obj.name}_baked")
-    action.id_root = 'OBJECT'
+    action = compat.new_action(name or f"{obj.name}_baked", obj)
     for j, pb in enumerate(obj.pose.bones):
         pb.rotation_mode = 'QUATERNION'
         path = pb.path_from_id()
@@ -78,8 +77,7 @@ def bake_armatures(objects: Sequence[bpy.types.Object], frame_start: int | None 
     frame_end = scene.frame_end if frame_end is None else frame_end
     # existing actions would be evaluated underneath the constraints: clear the basis
     for obj in objects:
-        if obj.animation_data is not None:
-            obj.animation_data.action = None
+        compat.assign_action(obj, None)
         for pb in obj.pose.bones:
             pb.location = (0.0, 0.0, 0.0)
             pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
@@ -88,9 +86,7 @@ def bake_armatures(objects: Sequence[bpy.types.Object], frame_start: int | None 
     actions = []
     for obj, pose in zip(objects, poses):
         action = write_basis_action(obj, pose_to_basis(obj, pose), frame_start)
-        if obj.animation_data is None:
-            obj.animation_data_create()
-        obj.animation_data.action = action
+        compat.assign_action(obj, action)
         if remove_constraints:
             for pb in obj.pose.bones:
                 for con in [c for c in pb.constraints if c.name.startswith("LS ")]:
@@ -117,10 +113,10 @@ def empties_positions(root: bpy.types.Object, labels: Sequence[str]) -> tuple[np
     columns, start = [], None
     for label in labels:
         empty = by_label[label]
-        curves = empty.animation_data.action.fcurves
+        action = compat.action_of(empty)
         axes = []
         for i in range(3):
-            fc = curves.find("location", index=i)
+            fc = compat.find_fcurve(action, "location", i)
             co = np.empty(len(fc.keyframe_points) * 2, dtype=np.float32)
             fc.keyframe_points.foreach_get("co", co)
             co = co.reshape(-1, 2)
@@ -191,9 +187,7 @@ def bake_solved(obj: bpy.types.Object, root: bpy.types.Object, joint_names: Sequ
     positions = positions @ local[:3, :3].T + local[:3, 3]
     basis = solved_basis(obj, arm.to_y_up(positions), offsets, parents)
     action = write_basis_action(obj, basis, start)
-    if obj.animation_data is None:
-        obj.animation_data_create()
-    obj.animation_data.action = action
+    compat.assign_action(obj, action)
     for pb in obj.pose.bones:
         for con in [c for c in pb.constraints if c.name.startswith("LS ")]:
             if remove_constraints:

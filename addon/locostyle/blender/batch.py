@@ -19,6 +19,8 @@ from typing import Sequence
 
 import bpy
 
+from . import compat
+
 
 def log(message: str) -> None:
     print(f"[locostyle] {message}", flush=True)
@@ -123,7 +125,7 @@ def stage_for_render(rigs, engine: str, resolution, samples: int) -> None:
     cam.location = centre + Vector((0.0, -1.3 * extent - 4.0, 0.6 * extent + 2.0))
     cam.rotation_euler = (centre - cam.location).to_track_quat('-Z', 'Y').to_euler()
     scene.camera = cam
-    scene.render.engine = {"WORKBENCH": "BLENDER_WORKBENCH", "CYCLES": "CYCLES", "EEVEE": "BLENDER_EEVEE"}[engine]
+    scene.render.engine = compat.render_engine_id(engine, scene)
     scene.render.resolution_x, scene.render.resolution_y = resolution
     scene.render.resolution_percentage = 100
     if engine == "CYCLES":

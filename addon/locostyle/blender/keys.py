@@ -9,15 +9,15 @@ from typing import Iterable
 import bpy
 import numpy as np
 
+from . import compat
+
 LINEAR = 1  # the enum value of 'LINEAR' in FCurveKeyframePoints.interpolation
 
 
 def new_action(obj: bpy.types.ID, name: str) -> bpy.types.Action:
     """A fresh action assigned to ``obj`` (animation data created when missing)."""
-    action = bpy.data.actions.new(name)
-    if obj.animation_data is None:
-        obj.animation_data_create()
-    obj.animation_data.action = action
+    action = compat.new_action(name, obj)
+    compat.assign_action(obj, action)
     return action
 
 
@@ -28,9 +28,9 @@ def write_curve(action: bpy.types.Action, data_path: str, index: int, values: np
     (or the given ``frames``).  A curve whose values stay within ``constant_tol`` of its
     first value gets a single key, which evaluates identically at every frame."""
     values = np.asarray(values, dtype=np.float32).ravel()
-    fcurve = action.fcurves.find(data_path, index=index)
+    fcurve = compat.find_fcurve(action, data_path, index)
     if fcurve is None:
-        fcurve = action.fcurves.new(data_path, index=index, action_group=group or "")
+        fcurve = compat.new_fcurve(action, data_path, index, group or "")
     else:
         fcurve.keyframe_points.clear()
     if frames is None:
@@ -100,7 +100,7 @@ class KeyWriter:
               constant_tol: float = 0.0, varies: bool | None = None) -> bpy.types.FCurve:
         """One curve from ``values`` (n,), any dtype and stride.  ``varies`` (when the
         caller already knows) skips the constancy test."""
-        fcurve = self.action.fcurves.new(data_path, index=index, action_group=group)
+        fcurve = compat.new_fcurve(self.action, data_path, index, group)
         if varies is None:
             varies = self.n > 1 and float(np.abs(values - values[0]).max()) > constant_tol
         points = fcurve.keyframe_points
