@@ -61,8 +61,8 @@ def ui(tmp_path_factory):
 
 
 def test_it_is_a_real_ui_session(ui):
-    assert ui["background"] is False and ui["blender"].startswith(("3.", "4."))
-    assert ui["sidebar_tab"], "the LocoStyle sidebar tab never drew"
+    assert ui["background"] is False and ui["blender"].startswith(("3.", "4.", "5."))
+    assert ui["sidebar_tab"], f"the LocoStyle sidebar tab never drew (tried: {ui.get('sidebar_tab_by')})"
     # an idle main loop runs the driver's 10 ms timer (close to 100 a second when quiet)
     assert ui["idle"]["ticks_per_s"] > 10, ui["idle"]
     assert ui["wall_s"] < 120 and ui["unregistered"]

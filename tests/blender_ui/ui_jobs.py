@@ -209,14 +209,22 @@ def _scenario():
         shutil.copy(f, examples)
     lib = libdir / "ui.lsl"
 
-    # the sidebar, on the LocoStyle tab (scroll over the tab strip until our panels draw)
+    # the sidebar, on the LocoStyle tab: chosen through the region where Blender allows it
+    # (4.2+), else by the mouse (3.x: the wheel over the tab strip cycles the tabs; 4.x
+    # wants Ctrl+wheel there)
+    from locostyle.blender import compat
+
     window, area, region = _view3d()
     area.spaces.active.show_region_ui = True
     yield from _sleep(0.3)
     window, area, region = _view3d()
+    RESULT["sidebar_tab_by"] = "region" if compat.set_sidebar_tab(region, "LocoStyle") else "mouse wheel"
+    region.tag_redraw()
+    yield from _sleep(0.3)
     for _ in range(8):
         if DRAWS:
             break
+        RESULT["sidebar_tab_by"] = "mouse wheel"
         x, y = region.x + region.width - 8, region.y + region.height - 30
         window.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
         window.event_simulate('WHEELDOWNMOUSE', 'PRESS', x=x, y=y)
