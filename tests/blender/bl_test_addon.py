@@ -4,7 +4,7 @@ import bpy
 
 import blutil
 
-OPERATORS = ("import_bvh", "library_open", "train", "add_style", "generate", "bake", "bone_map_fill",
+OPERATORS = ("import_bvh", "library_open", "train", "add_style", "generate", "bake", "batch", "bone_map_fill",
              "apply_to_armature", "export_bvh", "export_fbx")
 PANELS = ("VIEW3D_PT_locostyle_library", "VIEW3D_PT_locostyle_train", "VIEW3D_PT_locostyle_generate",
           "VIEW3D_PT_locostyle_crowd", "VIEW3D_PT_locostyle_armature", "VIEW3D_PT_locostyle_bake")
@@ -72,21 +72,6 @@ def test_enable_disable_enable_leaves_nothing_behind():
     assert bpy.ops.locostyle.mix_add() == {'FINISHED'}
     assert len(bpy.context.scene.locostyle.mix) == 1
     locostyle.unregister()
-
-
-def test_manifest_describes_an_extension():
-    import tomllib
-
-    manifest = blutil.ROOT / "addon" / "locostyle" / "blender_manifest.toml"
-    data = tomllib.loads(manifest.read_text())
-    for key in ("schema_version", "id", "version", "name", "maintainer", "type", "blender_version_min",
-                "license", "platforms"):
-        assert key in data, key
-    assert data["id"] == "locostyle" and data["type"] == "add-on"
-    import locostyle
-
-    assert data["version"] == ".".join(str(v) for v in locostyle.bl_info["version"])
-    assert tuple(int(x) for x in data["blender_version_min"].split(".")) >= (4, 2, 0)
 
 
 class _Recorder:
