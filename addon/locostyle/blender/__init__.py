@@ -9,8 +9,8 @@ Scripting API::
     rigs = lsb.generate(library="styles.lsl", style="proud", count=20, layout="GRID",
                         seed=1, steps=12)          # -> list of armature objects
 
-Batch: ``blender -b --python-expr "from locostyle.blender import batch; batch.main()" -- ...``
-(see ``batch.py``).
+Batch: ``blender -b --python-expr "import bpy; bpy.ops.locostyle.batch()" -- ...``
+(see ``batch.py``).  Version differences between Blender 3.4 and 5.x live in ``compat.py``.
 """
 from __future__ import annotations
 
@@ -48,12 +48,12 @@ def _on_load_post(_dummy) -> None:
 
 def register() -> None:
     """Register the add-on's classes, scene properties, import menu entry and handler."""
-    from . import operators, panels, properties
+    from . import batch, operators, panels, properties
 
     if _registered:
         return
     properties.register()
-    for cls in operators.CLASSES + panels.CLASSES:
+    for cls in (*operators.CLASSES, *batch.CLASSES, *panels.CLASSES):
         bpy.utils.register_class(cls)
         _registered.append(cls)
     bpy.types.TOPBAR_MT_file_import.append(_menu_import)

@@ -1,18 +1,24 @@
 """Batch crowds for technical animators and render farms.
 
-    blender -b --python-exit-code 1 --python-expr "from locostyle.blender import batch; batch.main()" -- \\
+    blender -b --python-exit-code 1 --python-expr "import bpy; bpy.ops.locostyle.batch()" -- \\
         --library LIB --style S --count 50 --out crowd.blend \\
-        [--render DIR --engine WORKBENCH|CYCLES --frames A-B]
+        [--render DIR --engine WORKBENCH|EEVEE|CYCLES --frames A-B]
 
-Works with the add-on installed (``--addons locostyle``) and straight from a checkout
-(``PYTHONPATH=addon blender -b --python-use-system-env ...``).  Prints one progress
-line per stage; a render farm splits the work with ``--frames``.
+The operator ``locostyle.batch`` is the entry point: it does not depend on the module
+name the add-on was installed under (``locostyle`` as a legacy add-on or from a
+checkout, ``bl_ext.<repository>.locostyle`` as an extension).  The add-on must be
+enabled: in the Preferences, or for this run with ``--addons MODULE``.  From a checkout
+(``PYTHONPATH=addon blender -b --python-use-system-env ...``) the module call
+``from locostyle.blender import batch; batch.main()`` works too.  Prints one progress
+line per stage; a render farm splits the work with ``--frames``.  Errors end Blender
+with status 1 (bad arguments: 2).
 """
 from __future__ import annotations
 
 import argparse
 import math
 import os
+import shlex
 import sys
 import time
 from typing import Sequence
@@ -126,6 +132,7 @@ def stage_for_render(rigs, engine: str, resolution, samples: int) -> None:
     cam.rotation_euler = (centre - cam.location).to_track_quat('-Z', 'Y').to_euler()
     scene.camera = cam
     scene.render.engine = compat.render_engine_id(engine, scene)
+    log(f"render engine {scene.render.engine}, {resolution[0]} x {resolution[1]}")
     scene.render.resolution_x, scene.render.resolution_y = resolution
     scene.render.resolution_percentage = 100
     if engine == "CYCLES":
@@ -203,3 +210,28 @@ def _finish(rigs, library, args, t0) -> int:
         render_frames(args.render, start, end)
     log(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+class LOCOSTYLE_OT_batch(bpy.types.Operator):
+    """Build (and render) a crowd from batch arguments (the render-farm entry point)"""
+    bl_idname = "locostyle.batch"
+    bl_label = "LocoStyle Batch"
+    bl_options = {'INTERNAL'}
+
+    args: bpy.props.StringProperty(
+        name="Arguments", default="",
+        description="The batch arguments in shell syntax; empty: those after '--' on Blender's command line")
+
+    def execute(self, context):
+        argv = ["blender", "--", *shlex.split(self.args)] if self.args else None
+        try:
+            main(argv)
+        except SystemExit as exc:
+            if bpy.app.background:
+                raise  # the farm sees the status: Blender exits with it
+            self.report({'ERROR'}, f"LocoStyle batch stopped (status {exc.code}); see the console")
+            return {'CANCELLED'}
+        return {'FINISHED'}
+
+
+CLASSES = (LOCOSTYLE_OT_batch,)
