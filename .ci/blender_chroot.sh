@@ -75,9 +75,24 @@ unmount_all() {
     done
     MOUNTS=()
 }
+# A command inside runs in its own session (process group) so a signal to this script
+# reaches all of it: Ctrl-C or a kill stops the whole tree, then the mounts go.
+CHILD=
+stop_child() {  # stop_child SIGNAL: forward, give it 10 s, then kill what is left
+    [[ -n $CHILD ]] || return 0
+    kill -"$1" -- -"$CHILD" 2>/dev/null || true
+    local i
+    for ((i = 0; i < 100; i++)); do
+        kill -0 -- -"$CHILD" 2>/dev/null || break
+        sleep 0.1
+    done
+    kill -KILL -- -"$CHILD" 2>/dev/null || true
+    wait "$CHILD" 2>/dev/null || true
+    CHILD=
+}
 trap unmount_all EXIT
-trap 'exit 130' INT
-trap 'exit 143' TERM
+trap 'stop_child INT; exit 130' INT
+trap 'stop_child TERM; exit 143' TERM
 
 bind() {  # bind SRC DST [ro]
     mkdir -p "$2"
@@ -110,6 +125,15 @@ in_root() {  # in_root DIR CMD...: a clean environment, keeping the OpenBLAS pin
     done
     envs+=(LOCOSTYLE_IN_CHROOT="$SUITE")
     chroot "$dir" /usr/bin/env -i "${envs[@]}" "$@"
+}
+
+in_root_session() {  # in_root_session DIR CMD...: in_root in a session of its own; its status
+    setsid bash -c "$(declare -f in_root); SUITE=$(printf %q "$SUITE"); in_root \"\$@\"" in_root "$@" &
+    CHILD=$!
+    local rc=0
+    wait "$CHILD" || rc=$?
+    CHILD=
+    return "$rc"
 }
 
 stamp() { printf '%s\n' "$SUITE" "${PACKAGES[@]}"; }
@@ -180,7 +204,11 @@ enter() {  # enter CMD...: mounts, the shared capture read-only, the command
     if [[ -d $SHARED ]]; then bind "$SHARED" "$ROOT/work/shared" ro; fi
     if [[ -n ${LOCOSTYLE_CHROOT_OUT:-} ]]; then mkdir -p "$LOCOSTYLE_CHROOT_OUT"; bind "$LOCOSTYLE_CHROOT_OUT" "$ROOT/work/out"; fi
     printf '%s\n' "$BUILD_MODULE" > "$ROOT/etc/locostyle-build.sh"
-    in_root "$ROOT" /usr/bin/env BASH_ENV=/etc/locostyle-build.sh "$@"
+    if [[ ${INTERACTIVE:-} ]]; then
+        in_root "$ROOT" "$@"
+    else
+        in_root_session "$ROOT" /usr/bin/env BASH_ENV=/etc/locostyle-build.sh "$@"
+    fi
 }
 
 main() {
@@ -196,7 +224,7 @@ main() {
             enter /bin/bash -c 'cd "$0" && build_module && exec "$@"' "$INNER" "$@" ;;
         shell)
             prepare
-            enter /bin/bash ;;
+            INTERACTIVE=1 enter /bin/bash ;;
         test)
             prepare
             copy_checkout
