@@ -24,8 +24,12 @@ from typing import Iterator
 
 import bpy
 
-# Layered actions (slots, layers, strips, channelbags): Blender 4.4 and later.
-LAYERED_ACTIONS = "slots" in bpy.types.Action.bl_rna.properties
+# Layered actions (slots, layers, strips, channelbags) as released in Blender 4.4.  (Some
+# 4.3 builds carry an experimental draft with another API, and still Action.fcurves:
+# they take the classic path.)
+LAYERED_ACTIONS = ("slots" in bpy.types.Action.bl_rna.properties
+                   and hasattr(bpy.types, "ActionKeyframeStrip")
+                   and "channelbag" in bpy.types.ActionKeyframeStrip.bl_rna.functions)
 
 _ENGINES = {"WORKBENCH": ("BLENDER_WORKBENCH",), "CYCLES": ("CYCLES",),
             # the first name this Blender knows wins
