@@ -12,7 +12,7 @@ PY=/usr/bin/python3
 
 # The packages of .ci/run, plus python3-matplotlib for the report.
 PACKAGES=(build-essential pkg-config clang libopenblas-dev python3-dev python3-numpy
-          python3-pytest python3-setuptools blender python3-matplotlib)
+          python3-pytest python3-setuptools blender python3-matplotlib libegl1 libegl-mesa0)
 
 echo "== LocoStyle demo =="
 if command -v dpkg-query >/dev/null 2>&1; then

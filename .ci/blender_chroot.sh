@@ -4,7 +4,7 @@
 #   .ci/blender_chroot.sh SUITE prepare          build the chroot, or reuse the cached one
 #   .ci/blender_chroot.sh SUITE run CMD [ARG...]  run CMD inside it (mounts set up, then removed)
 #   .ci/blender_chroot.sh SUITE test [PYTEST...]  copy this checkout in, build the native module
-#                                                 there, run the Blender tests (or PYTEST args)
+#                                                 there, run pytest on tests/ (or PYTEST args)
 #   .ci/blender_chroot.sh SUITE shell             an interactive shell inside
 #   .ci/blender_chroot.sh SUITE remove            delete the cached chroot
 #
@@ -30,13 +30,13 @@ SHARED=${LOCOSTYLE_SHARED:-$(dirname "$HERE")/shared}
 # inside the chroot the checkout is copied to /work/ci-locostyle, so ../shared is /work/shared
 INNER=/work/ci-locostyle
 
-# Everything the Blender tests need inside.  Debian's blender package does not pull in
+# Everything the test suite needs inside (matplotlib: the demo's report).  Debian's blender package does not pull in
 # EGL, which rendering needs, nor (5.x) python3-cattr and python3-requests, without which
 # Blender's own extension add-on (bl_pkg: `blender --command extension ...`) fails to
 # register.  The build tools make the native module there.
 PACKAGES=(blender python3-numpy python3-pytest python3-dev python3-setuptools build-essential
           pkg-config libopenblas-dev libegl1 libegl-mesa0 libgl1-mesa-dri xvfb xauth
-          python3-cattr python3-requests ca-certificates)
+          python3-cattr python3-requests python3-matplotlib ca-certificates)
 
 die() { echo "blender_chroot: $*" >&2; exit 1; }
 cannot() { echo "blender_chroot: cannot run here: $*" >&2; exit 77; }
@@ -230,7 +230,7 @@ main() {
             copy_checkout
             t0=$SECONDS
             if (($#)); then args=("$@"); else
-                args=(tests/test_in_blender.py tests/test_ui_blender.py tests/test_extension.py tests/test_batch_line.py)
+                args=(tests)
             fi
             enter /bin/bash -c 'cd "$0" && set -e
                 echo "== $(blender --version 2>/dev/null | head -n 1), $(python3 --version), numpy $(python3 -c "import numpy; print(numpy.__version__)") =="
