@@ -30,10 +30,10 @@ SHARED=${LOCOSTYLE_SHARED:-$(dirname "$HERE")/shared}
 # inside the chroot the checkout is copied to /work/ci-locostyle, so ../shared is /work/shared
 INNER=/work/ci-locostyle
 
-# Everything the test suite needs inside (the packages demo.sh checks for, too).  Debian's blender package does not pull in
-# EGL, which rendering needs, nor (5.x) python3-cattr and python3-requests, without which
-# Blender's own extension add-on (bl_pkg: `blender --command extension ...`) fails to
-# register.  The build tools make the native module there.
+# Everything the test suite needs inside (the packages demo.sh checks for, too).  Debian's
+# blender package does not pull in EGL, which rendering needs, nor (5.x) python3-cattr and
+# python3-requests, without which Blender's own extension add-on (bl_pkg: `blender --command
+# extension ...`) fails to register.  The build tools make the native module there.
 PACKAGES=(blender python3-numpy python3-pytest python3-dev python3-setuptools build-essential
           pkg-config libopenblas-dev libegl1 libegl-mesa0 libgl1-mesa-dri xvfb xauth
           python3-cattr python3-requests python3-matplotlib clang ca-certificates)
