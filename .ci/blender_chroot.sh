@@ -75,7 +75,7 @@ unmount_all() {
     done
     MOUNTS=()
 }
-# A command inside runs in its own session (process group) so a signal to this script
+# A command inside runs in its own process group so a signal to this script
 # reaches all of it: Ctrl-C or a kill stops the whole tree, then the mounts go.
 CHILD=
 stop_child() {  # stop_child SIGNAL: forward, give it 10 s, then kill what is left
@@ -127,9 +127,13 @@ in_root() {  # in_root DIR CMD...: a clean environment, keeping the OpenBLAS pin
     chroot "$dir" /usr/bin/env -i "${envs[@]}" "$@"
 }
 
-in_root_session() {  # in_root_session DIR CMD...: in_root in a session of its own; its status
-    setsid bash -c "$(declare -f in_root); SUITE=$(printf %q "$SUITE"); in_root \"\$@\"" in_root "$@" &
+in_root_session() {  # in_root_session DIR CMD...: in_root in a process group of its own; its status
+    # (started with job control on: without it a background command would ignore SIGINT,
+    # and so would everything it runs, Ctrl-C tests included)
+    set -m
+    in_root "$@" &
     CHILD=$!
+    set +m
     local rc=0
     wait "$CHILD" || rc=$?
     CHILD=

@@ -82,3 +82,13 @@ def test_a_killed_run_leaves_no_mount():
     while _mounts_under(CACHE / suite) and time.time() < deadline:
         time.sleep(0.2)
     assert _mounts_under(CACHE / suite) == []
+
+
+def test_commands_inside_can_be_interrupted():
+    """Ctrl-C reaches a command inside: it does not start with SIGINT ignored (what a
+    background job of a shell without job control gets, and passes on to all it runs)."""
+    suite = _need_chroot()
+    proc = _run(suite, "run", "/bin/bash", "-c", "grep SigIgn /proc/self/status")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    ignored = int(proc.stdout.split()[-1], 16)
+    assert not ignored & (1 << (signal.SIGINT - 1)), f"SIGINT ignored inside (mask {ignored:#x})"
