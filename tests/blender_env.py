@@ -61,10 +61,23 @@ def build_extension_zip(out: Path) -> Path:
     return zips[0]
 
 
-def install_extension(zip_path: Path, profile: Path) -> subprocess.CompletedProcess:
-    """``blender --command extension install-file -r user_default -e ZIP`` into ``profile``."""
-    return subprocess.run([BLENDER, "--command", "extension", "install-file", "-r", "user_default", "-e",
-                           str(zip_path)], capture_output=True, text=True, env=profile_env(profile), timeout=300)
+def install_extension(zip_path: Path, profile: Path, via: str = "command") -> subprocess.CompletedProcess:
+    """Install and enable the extension zip in ``profile``: ``via="command"`` runs
+    ``blender --command extension install-file -r user_default -e ZIP``; ``"preferences"``
+    runs the operator of Preferences > Get Extensions > Install from Disk
+    (``extensions.package_install_files``) and saves the preferences, as closing the
+    window would."""
+    if via == "command":
+        args = ["--command", "extension", "install-file", "-r", "user_default", "-e", str(zip_path)]
+    elif via == "preferences":
+        args = ["-b", "--python-exit-code", "1", "--python-expr",
+                "import bpy\n"
+                f"assert bpy.ops.extensions.package_install_files(filepath={str(zip_path)!r}, repo='user_default', "
+                "enable_on_install=True) == {'FINISHED'}\n"
+                "bpy.ops.wm.save_userpref()\n"]
+    else:
+        raise ValueError(f"install_extension: via must be 'command' or 'preferences', not {via!r}")
+    return subprocess.run([BLENDER, *args], capture_output=True, text=True, env=profile_env(profile), timeout=300)
 
 
 def run_blender(args: list[str], env: dict | None = None, timeout: int = 600) -> subprocess.CompletedProcess:

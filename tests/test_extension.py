@@ -91,9 +91,11 @@ def test_zip_holds_the_add_on_and_its_native_module(extension_zip):
     assert not [n for n in names if "__pycache__" in n or n.endswith((".pyc", ".tmp"))]
 
 
-def test_zip_installs_and_enables_in_a_fresh_profile(extension_zip, tmp_path):
+@pytest.mark.parametrize("via", ["command", "preferences"])
+def test_zip_installs_and_enables_in_a_fresh_profile(extension_zip, tmp_path, via):
+    """Installed from the command line, or by the Preferences' Install from Disk."""
     profile = tmp_path / "profile"
-    installed = be.install_extension(extension_zip, profile)
+    installed = be.install_extension(extension_zip, profile, via=via)
     assert installed.returncode == 0, installed.stdout[-3000:] + installed.stderr[-3000:]
     files = list((profile / "extensions" / "user_default" / "locostyle").glob("*"))
     assert any(f.name == "_native.abi3.so" for f in files), files
