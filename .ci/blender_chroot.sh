@@ -59,6 +59,19 @@ mkdir -p "$CACHE"
 exec 9>"$CACHE/.$SUITE.lock"
 flock 9
 
+stale_mounts() { awk -v d="$1/" 'index($2, d) == 1 {print $2}' /proc/self/mounts | sort -r; }
+clear_stale_mounts() {  # what a run killed before its trap could run (kill -9) left mounted
+    local m
+    for m in $(stale_mounts "$1"); do
+        echo "blender_chroot: unmounting $m (left by an interrupted run)" >&2
+        umount "$m" 2>/dev/null || umount -l "$m" 2>/dev/null || true
+    done
+    [[ -z $(stale_mounts "$1") ]] || die "mounts remain under $1: unmount them before anything is deleted"
+}
+# never delete through a mount (a bind of /dev or of a results folder): clear them first
+clear_stale_mounts "$ROOT"
+clear_stale_mounts "$ROOT.partial"
+
 mirror() {
     if [[ -n ${LOCOSTYLE_MIRROR:-} ]]; then echo "$LOCOSTYLE_MIRROR"; return; fi
     local m
@@ -150,7 +163,7 @@ prepare() {
     local t0=$SECONDS work=$ROOT
     if [[ ! -f $ROOT/.locostyle-bootstrapped ]]; then
         work=$ROOT.partial
-        rm -rf "$work"
+        rm -rf --one-file-system "$work"
         echo "blender_chroot: debootstrap --variant=minbase $SUITE $work $(mirror)"
         debootstrap --variant=minbase "$SUITE" "$work" "$(mirror)" > "$CACHE/$SUITE.debootstrap.log" 2>&1 || {
             tail -n 20 "$CACHE/$SUITE.debootstrap.log" >&2; die "debootstrap failed (log: $CACHE/$SUITE.debootstrap.log)"; }
@@ -170,7 +183,7 @@ prepare() {
     in_root "$work" apt-get clean
     unmount_all
     stamp > "$work/.locostyle-ready"
-    [[ $work == "$ROOT" ]] || { rm -rf "$ROOT"; mv "$work" "$ROOT"; }
+    [[ $work == "$ROOT" ]] || { rm -rf --one-file-system "$ROOT"; mv "$work" "$ROOT"; }
     echo "blender_chroot: packages took $((SECONDS - t1)) s; $SUITE ready in $((SECONDS - t0)) s" \
          "($(in_root "$ROOT" dpkg-query -W -f='blender ${Version}' blender), $(du -sh "$ROOT" | cut -f1))"
 }
@@ -218,7 +231,7 @@ enter() {  # enter CMD...: mounts, the shared capture read-only, the command
 main() {
     case $ACTION in
         remove)
-            rm -rf "$ROOT" "$ROOT.partial"; echo "blender_chroot: removed $ROOT" ;;
+            rm -rf --one-file-system "$ROOT" "$ROOT.partial"; echo "blender_chroot: removed $ROOT" ;;
         prepare)
             prepare ;;
         run)

@@ -92,3 +92,27 @@ def test_commands_inside_can_be_interrupted():
     assert proc.returncode == 0, proc.stderr[-2000:]
     ignored = int(proc.stdout.split()[-1], 16)
     assert not ignored & (1 << (signal.SIGINT - 1)), f"SIGINT ignored inside (mask {ignored:#x})"
+
+
+def test_mounts_left_by_a_kill_9_are_cleared_by_the_next_run():
+    """kill -9 gives the trap no chance: the next run unmounts the leftovers (and so never
+    deletes through a bind mount)."""
+    suite = _need_chroot()
+    proc = subprocess.Popen(["bash", str(SCRIPT), suite, "run", "/bin/bash", "-c", "echo started $$; exec sleep 60"],
+                            stdout=subprocess.PIPE, text=True)
+    leftover = None
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("started "), line
+        leftover = int(line.split()[1])  # the command (a chroot shares the host's process ids)
+        proc.kill()
+        proc.wait(timeout=30)
+        assert _mounts_under(CACHE / suite), "kill -9 left nothing to clear (the test proves nothing)"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        if leftover:
+            os.kill(leftover, signal.SIGKILL)  # the command itself, in its own process group
+    after = _run(suite, "run", "/bin/true")
+    assert after.returncode == 0 and "left by an interrupted run" in after.stderr, after.stderr[-2000:]
+    assert _mounts_under(CACHE / suite) == []
