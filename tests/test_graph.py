@@ -87,3 +87,17 @@ def test_nearest_feasible_length():
         g.walk(6, np.random.default_rng(0))
     assert len(g.walk(6, np.random.default_rng(0), exact=False)) == 7
     assert len(g.walk(5, np.random.default_rng(0), exact=False)) == 5
+
+
+@pytest.mark.parametrize("change", [-2, -1, 1, 2, 5])
+def test_resized_keeps_the_start_and_ends_standing(change):
+    g = graph()
+    w = g.walk(8, np.random.default_rng(1))
+    r = g.resized(w, len(w) + change)
+    assert r is not None and len(r) == len(w) + change
+    keep = min(len(w) - 2, len(r) - 1)
+    assert r[:keep] == w[:keep]
+    assert r[-1] in g.end
+    for a, b in zip(r[:-1], r[1:]):
+        assert (a, b) in g.edges
+    assert g.resized(w[:2], 1) is None          # nothing left to keep

@@ -187,3 +187,21 @@ def test_evaluation_measures_on_known_inputs(lib):
     assert evaluate.bone_length_std_cm(loose.positions) > evaluate.bone_length_std_cm(rigid)
     still = np.repeat(g.positions[:1], 30, axis=0)
     assert evaluate.foot_sliding_cm_s(still, g.frame_time) == 0.0
+
+
+def test_path_walks_steer_by_default(lib):
+    """The default path mode samples typical steps and steers them: the root ends near the
+    path's end, and more path means more steps."""
+    short = np.array([[0.0, 0.0], [0.0, 3.0], [1.0, 6.0]])
+    long_ = np.array([[0.0, 0.0], [0.0, 6.0], [2.0, 12.0]])
+    for seed in range(3):
+        g = synthesis.generate_motion(lib, seed=seed, path=short)
+        track = g.positions[:, 0, [0, 2]]
+        d, _ = synthesis.Polyline(short).distance(track)
+        assert d.mean() < 0.3
+        assert np.linalg.norm(track[-1] - short[-1]) < 0.8
+        assert g.path_error < 0.5
+        g2 = synthesis.generate_motion(lib, seed=seed, path=long_)
+        assert len(g2.primitives) > len(g.primitives)
+    with pytest.raises(ValueError, match="path_mode"):
+        synthesis.generate_motion(lib, seed=0, path=short, path_mode="teleport")

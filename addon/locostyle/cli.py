@@ -180,8 +180,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, metavar="DIR", help="output folder")
     s.add_argument("--path", metavar='"x,z x,z ..."',
                    help="follow this ground path (metres, at least two points)")
+    s.add_argument("--path-mode", choices=["steer", "select"], default=None,
+                   help="how a walk follows --path: steer (default) samples typical steps and "
+                        "bends the walk's heading onto the path; select keeps, per step, the "
+                        "one of --candidates samples that lands nearest the path")
     s.add_argument("--candidates", type=_positive_int, default=None,
-                   help="samples drawn per step along a path (default 300)")
+                   help="samples drawn per step with --path-mode select (default 300; "
+                        "giving it selects that mode)")
     s.add_argument("--positions", action="store_true",
                    help="also write an .npz of world joint positions per motion")
     s.add_argument("--action", default=None, help="action (default: the library's first)")
@@ -286,7 +291,7 @@ def cmd_sample(args) -> int:
     for k in range(args.count):
         g = synthesis.generate_motion(lib, style=args.style, steps=args.steps, seed=args.seed + k,
                                       path=path, action=action, candidates=args.candidates,
-                                      clean=not args.no_clean)
+                                      path_mode=args.path_mode, clean=not args.no_clean)
         stem = os.path.join(args.out, f"{args.style}_{k:03d}")
         motion = export.positions_to_motion(g.positions, lib.skeleton, g.frame_time, args.units)
         bvh.write(stem + ".bvh", motion)

@@ -149,6 +149,25 @@ class MotionGraph:
             path.append(self._choose(options, rng))
         return path
 
+    def resized(self, walk: Sequence[str], steps: int) -> Optional[List[str]]:
+        """`walk` made `steps` primitives long, keeping all its primitives but the last two
+        (or fewer, to shrink) and ending it the most likely way; None when the graph admits
+        no such walk."""
+        steps = int(steps)
+        keep = min(len(walk) - 2, steps - 1)
+        if keep < 1:
+            return None
+        ok = self._can_finish(steps)
+        idx = {name: i for i, name in enumerate(self.nodes)}
+        path = list(walk[:keep])
+        for remaining in range(steps - keep, 0, -1):
+            options = sorted(((p, b) for b, p in self.successors(path[-1]).items()
+                              if ok[remaining, idx[b]]), key=lambda o: (-o[0], o[1]))
+            if not options:
+                return None
+            path.append(options[0][1])
+        return path
+
     @staticmethod
     def _choose(options: Sequence[Tuple[str, float]], rng: np.random.Generator) -> str:
         w = np.array([max(float(p), 0.0) for _, p in options], dtype=np.float64)

@@ -17,15 +17,20 @@
    step's duration (shifted by the style's timing); without a path, of 16 training steps
    drawn the one that keeps the walk straight ahead is used (``straight_indices``), and all
    steps of one primitive are decoded in one batched call;
-3. along a path, each step draws ``candidates`` samples (default 300, one batched call)
-   and keeps the one whose root ends closest to where the walk should be on the path
-   (the path point a proportional share of the remaining length ahead), facing along it;
-   optionally (``consistent=True``) each clip's root velocities are scaled so that over its
+3. along a path (``path_mode="steer"``, the default) the steps are drawn as for a straight
+   walk, the walk is made as long as the path (steps added or dropped before the end) and,
+   once stitched, its heading is bent onto the path (``pathfollow.follow_path``: only the
+   root's turning rate changes, so strides, speeds and poses stay the samples' own);
+   ``path_mode="select"`` (or giving ``candidates``) instead draws ``candidates`` samples
+   per step (default 300, one batched call) and keeps the one whose root ends closest to
+   where the walk should be on the path, facing along it (measured off the manifold:
+   docs/quality.md); optionally (``consistent=True``) each clip's root velocities are scaled so that over its
    sampled duration the root travels as far as the stance foot moves back in the body
    frame (``consistent_velocities``);
 4. each clip is resampled from the window length to its duration and stitched in feature
    space (``stitching``: pose and velocity jumps spread over 10 frames on both sides),
-   smoothed by the style's calibrated width (``Library.smoothing``), integrated into world
+   smoothed by the style's calibrated width (``Library.smoothing``) (then steered onto the
+   path, step 3), integrated into world
    positions (``features_to_positions``) from the path start (or the origin facing +Z);
 5. the positions are put on the skeleton's bone lengths (rotations fitted, FK: what the
    BVH export and the bake hold) and the feet cleaned (``footclean``): contacts pinned on
@@ -45,10 +50,16 @@ from . import features
 from . import skeleton as sk
 from .footclean import clean_feet
 from .library import NEUTRAL, Library
+from .pathfollow import follow_path, travel_distance
 from .stitching import DEFAULT_BLEND, integrate_root, stitch
 from .windows import resample
 
 DEFAULT_CANDIDATES = 300
+#: how a walk follows a path: "steer" samples typical steps as for a straight walk and
+#: bends the root's heading onto the path (``pathfollow``); "select" keeps, per step, the
+#: one of ``candidates`` samples whose root lands nearest the path (docs/quality.md)
+PATH_MODES = ("steer", "select")
+DEFAULT_PATH_MODE = "steer"
 #: Gaussian smoothing (frames) of the stitched 66-number frames: the decoder's small
 #: errors, squeezed from the window length back to a step's real duration, become
 #: high-frequency jitter that real capture does not have
@@ -258,6 +269,51 @@ def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Gener
     return out
 
 
+#: along a path (steer mode), the walk's length is corrected at most this many times
+MAX_LENGTH_FIXES = 4
+
+
+def _sample_walk(library: Library, walk: Sequence[str], style: str, rng: np.random.Generator,
+                 seeds: np.ndarray, z: str, straight: bool, consistent: bool,
+                 heading: float) -> Tuple[List[np.ndarray], List[float]]:
+    """(clips, durations) of every step of `walk`: one batched sample call per primitive;
+    with posterior latents each step's training instance is chosen to keep the walk
+    straight ahead (``straight_indices``)."""
+    picks = None
+    if z != "prior" and straight:
+        picks = straight_indices(library, walk, rng, heading=heading, style=style)
+    order = {}
+    for i, name in enumerate(walk):
+        order.setdefault(name, []).append(i)
+    clips = [None] * len(walk)
+    for k, (name, idx) in enumerate(sorted(order.items())):
+        sel = None if picks is None else np.array([picks[i] for i in idx])
+        batch, d = sample_steps(library, name, style, len(idx), int(seeds[k]), rng, z,
+                                indices=sel)
+        if consistent:
+            batch = consistent_velocities(batch, d, name)
+        for j, i in enumerate(idx):
+            clips[i] = (batch[j], float(d[j]))
+    return [c for c, _ in clips], [d for _, d in clips]
+
+
+def _join(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: float,
+          blend: int, sigma: float) -> Tuple[np.ndarray, list]:
+    """Steps resampled to their durations, stitched (``stitching``) and smoothed by `sigma`
+    frames: (features (F, 66), spans (start, frames) of each step)."""
+    resampled = [resample(c, _clip_frames(d, frame_time)) for c, d in zip(clips, durations)]
+    feats, spans = stitch(resampled, blend=blend)
+    if sigma > 0:
+        feats = features.gaussian_smooth_numpy(feats, sigma).astype(np.float32)
+    return feats, spans
+
+
+def _walk_distance(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: float,
+                   blend: int, sigma: float) -> float:
+    """Ground distance (m) the joined walk covers (``pathfollow.travel_distance``)."""
+    return travel_distance(_join(clips, durations, frame_time, blend, sigma)[0], frame_time)
+
+
 def _clip_frames(duration: float, frame_time: float) -> int:
     return max(2, int(round(duration / frame_time)) + 1)
 
@@ -374,8 +430,11 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                     path=None, action: str = "walk", candidates: Optional[int] = None,
                     clean: bool = True, blend: int = DEFAULT_BLEND, consistent: bool = False,
                     z: str = DEFAULT_Z, rigid: bool = True, straight: bool = True,
-                    smooth: Optional[float] = None) -> GeneratedMotion:
-    """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres."""
+                    smooth: Optional[float] = None, path_mode: Optional[str] = None
+                    ) -> GeneratedMotion:
+    """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres;
+    path_mode "steer" or "select" (``PATH_MODES``; None: "select" when `candidates` is
+    given, else "steer")."""
     t0 = time.perf_counter()
     library.check_style(style)
     graph = library.graph(action)
@@ -394,33 +453,41 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         n_cand = 1 if candidates is None else int(candidates)
     if n_cand < 1:
         raise ValueError(f"candidates must be >= 1, got {n_cand}")
+    if path_mode is None:
+        path_mode = "select" if candidates is not None else DEFAULT_PATH_MODE
+    if path_mode not in PATH_MODES:
+        raise ValueError(f"path_mode must be one of {PATH_MODES}, got {path_mode!r}")
+    steer = poly is not None and path_mode == "steer"
+    if steer:
+        n_cand = 1
     walk = graph.walk(int(steps), rng, exact=False)
     seeds = rng.integers(0, 2**62, size=len(walk) + 1)
 
     chosen: List[np.ndarray] = []
     durations: List[float] = []
-    if poly is None and n_cand == 1:
-        # one batched sample call per primitive; with posterior latents each step's
-        # training instance is chosen to keep the walk straight ahead
-        picks = None
-        if z != "prior" and straight:
-            picks = straight_indices(library, walk, rng, heading=float(start_heading),
-                                     style=style)
-        order = {}
-        for i, name in enumerate(walk):
-            order.setdefault(name, []).append(i)
-        clips = [None] * len(walk)
-        for k, (name, idx) in enumerate(sorted(order.items())):
-            sel = None if picks is None else np.array([picks[i] for i in idx])
-            batch, d = sample_steps(library, name, style, len(idx), int(seeds[k]), rng, z,
-                                    indices=sel)
-            if consistent:
-                batch = consistent_velocities(batch, d, name)
-            for j, i in enumerate(idx):
-                clips[i] = (batch[j], float(d[j]))
-        for c, d in clips:
-            chosen.append(c)
-            durations.append(d)
+    sigma = library.smoothing.get(style, SMOOTH_SIGMA) if smooth is None else float(smooth)
+    if n_cand == 1 and (poly is None or steer):
+        state = rng.bit_generator.state
+        chosen, durations = _sample_walk(library, walk, style, rng, seeds, z, straight,
+                                         consistent, float(start_heading))
+        if steer:
+            # the walk's length onto the path's: add or drop steps before the end while
+            # that brings the sampled walk's distance nearer (the same draws otherwise)
+            miss = poly.length - _walk_distance(chosen, durations, ft, blend, sigma)
+            for _ in range(MAX_LENGTH_FIXES):
+                change = int(round(miss / max(steady_stride, 0.05)))
+                if change == 0:
+                    break
+                longer = graph.resized(walk, len(walk) + change)
+                if longer is None:
+                    break
+                rng.bit_generator.state = state   # the same draws, one pair more or less
+                c2, d2 = _sample_walk(library, longer, style, rng, seeds, z, straight,
+                                      consistent, float(start_heading))
+                miss2 = poly.length - _walk_distance(c2, d2, ft, blend, sigma)
+                if abs(miss2) >= abs(miss):
+                    break
+                walk, chosen, durations, miss = longer, c2, d2, miss2
     else:
         pos, head = np.asarray(start_pos, dtype=np.float64), float(start_heading)
         s_done = 0.0
@@ -456,11 +523,9 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                 s_done = float(poly.distance(pos[None])[1][0])
             i += 1
 
-    resampled = [resample(c, _clip_frames(d, ft)) for c, d in zip(chosen, durations)]
-    feats, spans = stitch(resampled, blend=blend)
-    sigma = library.smoothing.get(style, SMOOTH_SIGMA) if smooth is None else float(smooth)
-    if sigma > 0:
-        feats = features.gaussian_smooth_numpy(feats, sigma).astype(np.float32)
+    feats, spans = _join(chosen, durations, ft, blend, sigma)
+    if steer:
+        feats, start_heading = follow_path(feats, ft, poly, float(start_heading))
     positions = features.features_to_positions(feats, ft, start_position=tuple(start_pos),
                                                start_heading=float(start_heading))
     before = after = float("nan")
