@@ -170,6 +170,64 @@ def test_foot_pin_ramps_are_smooth():
     assert np.abs(np.diff(blended, 2)).max() < 0.1   # no kink where the pin starts or ends
 
 
+def standing_leg(F=30, hip_height=0.95):
+    """One left leg, hip above the origin, ankle planted 0.30 m in front of it (thigh and
+    shin 0.45 m each, so the pin is out of reach from a hip higher than 0.85 m)."""
+    pos = np.zeros((F, 21, 3), np.float32)
+    pos[:, :, 1] = hip_height            # everything at hip height ...
+    pos[:, sk.UPPER_LEG_L] = (0.1, hip_height, 0.0)
+    pos[:, sk.JOINT_INDEX["LowerLeg_L"]] = (0.1, hip_height - 0.45, 0.05)
+    pos[:, sk.FOOT_L] = (0.1, 0.08, 0.30)
+    pos[:, sk.TOES_L] = (0.1, 0.06, 0.45)
+    return pos
+
+
+def test_pelvis_drops_where_a_pin_is_out_of_reach():
+    F = 30
+    pos = standing_leg(F)
+    targets = pos[:, sk.FOOT_L].copy()
+    weights = np.zeros(F, np.float32)
+    weights[10:20] = 1.0
+    out = footclean.drop_pelvis(pos, {"L": (targets, weights, 0.45, 0.45)}, max_drop=0.1,
+                                reach=0.97)
+    drop = pos[:, 0, 1] - out[:, 0, 1]
+    hip = out[:, sk.UPPER_LEG_L]
+    reach = np.linalg.norm(targets - hip, axis=1)
+    before = np.linalg.norm(targets - pos[:, sk.UPPER_LEG_L], axis=1)
+    assert (before[10:20] > 0.9).all()                                # out of reach before
+    assert (reach[12:18] <= 0.97 * 0.9 + 0.002).all()                 # in reach now ...
+    assert (reach[10:20] <= 0.97 * 0.9 + 0.01).all()                  # ... nearly, at the edges
+    assert drop[0] < 1e-3 and drop[-1] < 1e-3 and drop[15] > 0.045    # only around the pin
+    assert np.abs(np.diff(drop, 2)).max() < 0.02                       # smoothly
+    np.testing.assert_allclose(out[:, :, [0, 2]], pos[:, :, [0, 2]])    # straight down
+    # capped, and nothing to do when the pin is in reach
+    capped = footclean.drop_pelvis(pos, {"L": (targets, weights, 0.45, 0.45)}, max_drop=0.02)
+    assert (pos[:, 0, 1] - capped[:, 0, 1]).max() == pytest.approx(0.02, abs=5e-4)
+    near = targets.copy()
+    near[:, 1] = 0.3
+    same = footclean.drop_pelvis(pos, {"L": (near, weights, 0.45, 0.45)}, max_drop=0.1)
+    np.testing.assert_array_equal(same, pos)
+
+
+def test_flat_planted_feet_put_their_toes_down():
+    F = 20
+    pos = standing_leg(F)
+    planted = np.zeros(F, bool)
+    planted[5:15] = True
+    out = footclean.flatten_toes(pos, planted, sk.FOOT_L, sk.TOES_L, toe_floor=0.0, ramp=3,
+                                 heel_lift=1.0)
+    lim = footclean.GROUND_TOLERANCE
+    assert (out[5:15, sk.TOES_L, 1] <= lim + 1e-6).all()
+    np.testing.assert_array_equal(out[16:], pos[16:])                  # after the contact
+    np.testing.assert_array_equal(out[:1], pos[:1])                    # before its ramp
+    length = np.linalg.norm(out[:, sk.TOES_L] - out[:, sk.FOOT_L], axis=1)
+    np.testing.assert_allclose(length, np.linalg.norm(pos[0, sk.TOES_L] - pos[0, sk.FOOT_L]),
+                               rtol=1e-5)                              # the foot keeps its length
+    np.testing.assert_array_equal(out[:, sk.FOOT_L], pos[:, sk.FOOT_L])  # turned about the ankle
+    assert footclean.heel_lift_frame(np.array([0.1, 0.08, 0.08, 0.09, 0.11, 0.2]), 0.02) == 4
+    assert footclean.heel_lift_frame(np.array([0.1, 0.1, 0.1]), 0.02) == 3
+
+
 def test_rare_primitives_are_left_out(tmp_path):
     synthetic_walks(tmp_path, neutral=3, examples=0)
     st = training.TrainSettings.tiny(epochs_ae=1, epochs_vae=1, min_instances=5,

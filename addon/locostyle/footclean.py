@@ -11,6 +11,7 @@ foot sliding (m/s while planted) before and after.
 """
 from __future__ import annotations
 
+import math
 from typing import Optional, Tuple
 
 import numpy as np
@@ -58,8 +59,55 @@ def _smooth(t: float) -> float:
     return t * t * (3.0 - 2.0 * t)
 
 
+#: a planted heel counts as lifting once the ankle is this far (m) above its lowest point in
+#: the contact: from there the toe holds the ground and the foot rolls over it
+HEEL_LIFT = 0.02
+
+
+def heel_lift_frame(ankle_heights: np.ndarray, heel_lift: Optional[float] = None) -> int:
+    """Frame (within a contact, 0-based) at which the heel lifts: the first after the
+    ankle's lowest point where it is ``heel_lift`` above it (the contact's length if never)."""
+    h = np.asarray(ankle_heights, dtype=np.float64)
+    n = h.shape[0]
+    if n <= 2:
+        return n
+    heel_lift = HEEL_LIFT if heel_lift is None else float(heel_lift)
+    low = int(np.argmin(h))
+    above = np.flatnonzero(h[low:] > h[low] + heel_lift)
+    return low + int(above[0]) if above.size else n
+
+
+def flatten_toes(positions: np.ndarray, planted: np.ndarray, ankle: int, toe: int,
+                 toe_floor: float, ramp: int = DEFAULT_RAMP,
+                 heel_lift: Optional[float] = None) -> np.ndarray:
+    """While a planted foot is flat (from contact to heel lift) its toe is lowered to at
+    most ``GROUND_TOLERANCE`` above ``toe_floor``, turning the foot about the ankle (the
+    foot's length kept), faded in over `ramp` frames before the contact: generated feet
+    otherwise stand toe-up. Returns new positions (F, 21, 3)."""
+    out = np.array(positions, dtype=np.float32, copy=True)
+    F = out.shape[0]
+    weight = np.zeros(F)
+    for start, end in ct.contact_intervals(planted):
+        lift = start + heel_lift_frame(out[start:end, ankle, 1], heel_lift)
+        for f in range(max(0, start - ramp), lift):
+            w = 1.0 if f >= start else _smooth(1.0 - (start - f) / (ramp + 1.0))
+            weight[f] = max(weight[f], w)
+    for f in np.flatnonzero(weight > 0):
+        a = out[f, ankle].astype(np.float64)
+        v = out[f, toe].astype(np.float64) - a
+        length = float(np.linalg.norm(v))
+        want = min(a[1] + v[1], toe_floor + GROUND_TOLERANCE)
+        dy = (want - a[1]) * weight[f] + v[1] * (1.0 - weight[f])
+        flat = math.hypot(v[0], v[2])
+        if length < 1e-6 or flat < 1e-6 or abs(dy) >= length:
+            continue
+        k = math.sqrt(length * length - dy * dy) / flat
+        out[f, toe] = (a + np.array([v[0] * k, dy, v[2] * k])).astype(np.float32)
+    return out
+
+
 def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: int = DEFAULT_RAMP,
-                toe: Optional[int] = None, heel_lift: float = 0.02,
+                toe: Optional[int] = None, heel_lift: Optional[float] = None,
                 ground: Optional[Tuple[float, float]] = None) -> Tuple[np.ndarray, np.ndarray]:
     """Ankle targets (F, 3) and blend weights (F,) for one foot: during each planted
     interval the ankle holds its ground position until the heel lifts (ankle more than
@@ -73,17 +121,13 @@ def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: in
     fades over `ramp` frames (smoothstep weights), so the foot leaves and meets the
     ground with its own velocity instead of being pulled towards a fixed point."""
     F = positions.shape[0]
+    heel_lift = HEEL_LIFT if heel_lift is None else float(heel_lift)
     targets = positions[:, ankle].astype(np.float64).copy()
     weights = np.zeros(F)
     for start, end in ct.contact_intervals(planted):
         n = end - start
         ank = positions[start:end, ankle].astype(np.float64)
-        lift = n
-        if toe is not None and n > 2:
-            low = int(np.argmin(ank[:, 1]))
-            above = np.flatnonzero(ank[low:, 1] > ank[low, 1] + heel_lift)
-            if above.size:
-                lift = low + int(above[0])
+        lift = heel_lift_frame(ank[:, 1], heel_lift) if toe is not None else n
         w = np.sin(np.pi * (np.arange(lift) + 0.5) / max(lift, 1)) + 1e-3 if lift > 0 else None
         anchor = (ank[:lift, [0, 2]] * w[:, None]).sum(0) / w.sum() if lift > 0 else ank[0, [0, 2]]
         tgt = ank.copy()
@@ -122,6 +166,59 @@ def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: in
 FLOOR_PERCENTILE = 5.0
 #: with on_ground, a planted joint is lowered to at most this far above its floor (m)
 GROUND_TOLERANCE = 0.015
+#: with on_ground, a flat planted foot's toe is lowered onto the floor too (``flatten_toes``)
+FLATTEN_TOES = True
+
+
+#: the whole body may be lowered by up to this much (m) where a pinned foot is out of the
+#: leg's reach (``drop_pelvis``); 0 turns it off
+PELVIS_DROP = 0.05
+#: ... smoothly: a running maximum over this many frames either side, then a Gaussian of it
+DROP_SMOOTH = 3.0
+#: ... so that a pinned ankle is at most this share of the leg's length from its hip
+REACH = 0.97
+
+
+def drop_pelvis(positions: np.ndarray, pins: dict, max_drop: Optional[float] = None,
+                reach: Optional[float] = None) -> np.ndarray:
+    """Lower the whole body (every joint) by as much as it takes, up to `max_drop` metres
+    and smoothly over time (so at the edges of a pin slightly less), for the pinned ankles
+    to be within `reach` of their legs' length from the hips (the pelvis offset of game and film foot rigs: a leg that cannot
+    reach its pin otherwise pulls the foot off it). pins: side -> (targets (F, 3), weights
+    (F,), upper leg length, lower leg length). Returns new positions."""
+    max_drop = PELVIS_DROP if max_drop is None else float(max_drop)
+    reach = REACH if reach is None else float(reach)
+    out = np.array(positions, dtype=np.float32, copy=True)
+    F = out.shape[0]
+    need = np.zeros(F)
+    for side, (targets, weights, up, low) in pins.items():
+        hip, knee, ankle, _ = pose.LEGS[side]
+        if up <= 0 or low <= 0:
+            up = float(np.median(np.linalg.norm(out[:, knee] - out[:, hip], axis=1)))
+            low = float(np.median(np.linalg.norm(out[:, ankle] - out[:, knee], axis=1)))
+        r = reach * (up + low)
+        d = targets.astype(np.float64) - out[:, hip].astype(np.float64)
+        flat2 = d[:, 0] ** 2 + d[:, 2] ** 2
+        dy = -d[:, 1]                                   # hip above the target
+        ok = flat2 < r * r
+        drop = np.where(ok, dy - np.sqrt(np.maximum(r * r - flat2, 0.0)), max_drop)
+        need = np.maximum(need, np.clip(drop, 0.0, max_drop) * np.asarray(weights, np.float64))
+    if not need.any():
+        return out
+    # a running maximum over a few frames, then a smooth ramp: the body does not bob
+    k = int(round(DROP_SMOOTH))
+    padded = np.pad(need, k, mode="edge")
+    env = np.max(np.stack([padded[i:i + F] for i in range(2 * k + 1)]), axis=0)
+    env = features_smooth(env, DROP_SMOOTH)
+    out[:, :, 1] -= env[:, None].astype(np.float32)
+    return out
+
+
+def features_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian smoothing of a 1D signal (sigma in frames), edges replicated."""
+    r = int(math.ceil(3 * sigma))
+    w = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    return np.convolve(np.pad(x, r, mode="edge"), w / w.sum(), mode="valid")
 
 
 def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[np.ndarray] = None,
@@ -137,6 +234,7 @@ def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[
     pos = np.ascontiguousarray(positions, dtype=np.float32)
     planted = planted_mask(pos, frame_time, primitives)
     out = pos.copy()
+    pins = {}
     for side, col in (("L", ct.LEFT), ("R", ct.RIGHT)):
         hip, knee, ankle, toe = pose.LEGS[side]
         ground = (float(np.percentile(out[:, ankle, 1], FLOOR_PERCENTILE)),
@@ -144,7 +242,22 @@ def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[
         targets, weights = pin_targets(out, planted[:, col], ankle, ramp, toe=toe, ground=ground)
         up = float(bone_lengths[knee - 1]) if bone_lengths is not None else 0.0
         low = float(bone_lengths[ankle - 1]) if bone_lengths is not None else 0.0
+        pins[side] = (targets, weights, up, low, ground)
+    dropped = np.zeros(out.shape[0], dtype=bool)
+    if PELVIS_DROP > 0:
+        before = out
+        out = drop_pelvis(out, {s: p[:4] for s, p in pins.items()})
+        dropped = np.abs(out[:, 0, 1] - before[:, 0, 1]) > 1e-5
+    for side, col in (("L", ct.LEFT), ("R", ct.RIGHT)):
+        hip, knee, ankle, toe = pose.LEGS[side]
+        targets, weights, up, low, ground = pins[side]
+        if dropped.any():   # where the body went down, a free foot keeps its height
+            w = weights.astype(np.float64)[:, None]
+            targets = (w * targets + (1.0 - w) * before[:, ankle]).astype(np.float32)
+            weights = np.where(dropped, 1.0, weights).astype(np.float32)
         out = pose.leg_ik(out, side, targets, weights, up, low)
+        if on_ground and FLATTEN_TOES:
+            out = flatten_toes(out, planted[:, col], ankle, toe, ground[1], ramp)
     return out, {"sliding_before": ct.foot_sliding(pos, frame_time),
                  "sliding_after": ct.foot_sliding(out, frame_time),
                  "pinned_sliding_before": ct.foot_sliding(pos, frame_time, planted),
@@ -152,4 +265,5 @@ def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[
                  "planted_fraction": float(planted.mean()) if planted.size else 0.0}
 
 
-__all__ = ["clean_feet", "pin_targets", "planted_mask", "stance_mask"]
+__all__ = ["clean_feet", "flatten_toes", "heel_lift_frame", "pin_targets", "planted_mask",
+           "stance_mask"]

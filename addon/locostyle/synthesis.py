@@ -222,6 +222,7 @@ def consistent_velocities(clips: np.ndarray, durations: np.ndarray, primitive: s
 #: as the one that keeps the walk closest to a straight line ahead (turning steps learned
 #: from turning capture otherwise add up to a random meander)
 STRAIGHT_CANDIDATES = 16
+STEER_STRAIGHT = True
 #: ... and the step's own turning (radians) counts this much in that choice
 STRAIGHT_TURN_WEIGHT = 2.0
 
@@ -526,6 +527,10 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     feats, spans = _join(chosen, durations, ft, blend, sigma)
     if steer:
         feats, start_heading = follow_path(feats, ft, poly, float(start_heading))
+    elif poly is None and STEER_STRAIGHT and feats.shape[0] > 2:
+        ahead = np.array([math.sin(start_heading), math.cos(start_heading)])
+        line = Polyline(np.stack([start_pos, start_pos + ahead * (travel_distance(feats, ft) + 5.0)]))
+        feats, start_heading = follow_path(feats, ft, line, float(start_heading))
     positions = features.features_to_positions(feats, ft, start_position=tuple(start_pos),
                                                start_heading=float(start_heading))
     before = after = float("nan")
