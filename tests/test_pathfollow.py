@@ -46,10 +46,10 @@ def test_steered_walk_follows_the_path(points, mean_off, max_off):
     # unsteered, the same walk leaves the path
     d0, _ = poly.distance(world_track(f, poly.point(0.0)[1], poly.p[0]))
     assert d0.max() > 0.8
-    # only the turning channel changed; the turning it adds is smooth and human (< 100 deg/s)
+    # only the turning channel changed; the turning it adds is smooth and bounded
     np.testing.assert_array_equal(g[:, :65], f[:, :65])
-    assert np.abs(g[:, 65]).max() < math.radians(100)
-    assert np.abs(np.diff(g[:, 65])).max() / FT < math.radians(400)
+    assert np.abs(g[:, 65]).max() <= pathfollow.MAX_TURN_RATE + 1e-4
+    assert np.abs(np.diff(g[:, 65])).max() / FT < math.radians(600)   # a brisk human turn
 
 
 def test_steering_follows_the_direction_of_travel_not_the_facing():
@@ -68,11 +68,3 @@ def test_travel_distance():
     assert pathfollow.travel_distance(straight_walk(seconds=10.0, speed=1.2), FT) == \
         pytest.approx(1.2 * (10.0 - 2 * FT), rel=0.01)
     assert pathfollow.travel_distance(np.zeros((1, 66), np.float32), FT) == 0.0
-
-
-def test_smooth_tangent_rounds_corners():
-    t = pathfollow.SmoothTangent(np.array([(0, 0), (0, 5), (5, 5)], float), radius=0.5)
-    assert t(np.array([0.0]))[0] == pytest.approx(0.0, abs=1e-6)
-    assert t(np.array([10.0]))[0] == pytest.approx(math.pi / 2, abs=1e-3)
-    mid = t(np.array([5.0]))[0]
-    assert 0.6 < mid < 1.0            # halfway round the corner, not a jump

@@ -61,3 +61,42 @@ def test_exported_walks_meet_the_physical_criteria(quality_run):
     assert gen["contact_frac"] >= 0.85 * real["contact_frac"]
     assert gen["skate_speed_cm_s"] <= 1.3 * real["skate_speed_cm_s"]
     assert gen["bone_cv_max_pct"] < 0.01           # rigid bones in the written file
+
+
+def route_with_corners() -> np.ndarray:
+    """About 21 m: north 5 m, a 90-degree right turn on a 1 m radius, east 5 m, a 90-degree
+    left turn, north 2 m, then an S-bend 1.2 m aside over 6 m."""
+    def arc(cx, cz, a0, a1):
+        a = np.linspace(a0, a1, 12)
+        return np.stack([cx + np.cos(a), cz + np.sin(a)], 1)
+    s = np.linspace(0.0, 1.0, 30)
+    parts = [np.array([[0.0, 0.0], [0.0, 5.0]]), arc(1.0, 5.0, np.pi, np.pi / 2),
+             np.array([[1.0, 6.0], [6.0, 6.0]]), arc(6.0, 7.0, -np.pi / 2, 0.0),
+             np.array([[7.0, 7.0], [7.0, 9.0]]),
+             np.stack([7.0 + 1.2 * s * s * (3 - 2 * s), 9.0 + 6.0 * s], 1)]
+    p = np.concatenate(parts)
+    return p[np.concatenate([[True], np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-6])]
+
+
+def test_real_walks_follow_a_route_with_corners(quality_run, tmp_path):
+    """Crowd routes (issue 13's figures): the hips' ground track within 10 cm of the route
+    on average and 30 cm at most, stopping within 30 cm of its end; and the walk keeps the
+    physical criteria along it."""
+    lib, _, real = quality_run
+    route = route_with_corners()
+    poly = synthesis.Polyline(route)
+    clips = []
+    for k in range(4):
+        g = synthesis.generate_motion(lib, seed=300 + k, path=route)
+        track = g.positions[:, 0, [0, 2]].astype(np.float64)
+        d, _ = poly.distance(track)
+        assert d.mean() <= 0.10 and d.max() <= 0.30, (k, d.mean(), d.max())
+        assert np.linalg.norm(track[-1] - route[-1]) <= 0.30
+        path = tmp_path / f"route_{k}.bvh"
+        export.write_bvh(path, g.positions, lib.skeleton, g.frame_time)
+        clips.append(evaluate.load_clip(path))
+    gen = evaluate.physical_stats(clips)
+    print("along the route", gen, "real", real)
+    assert gen["jerk_m_s3"] <= 1.5 * real["jerk_m_s3"]
+    assert gen["contact_frac"] >= 0.85 * real["contact_frac"]
+    assert gen["skate_speed_cm_s"] <= 1.3 * real["skate_speed_cm_s"]

@@ -1,38 +1,40 @@
 """Steer a synthesised walk along a ground path by bending its heading, nothing else.
 
 The steps of a path walk are sampled as for a straight walk (typical, on the manifold of
-real motion); this module then makes the walk follow the path by adding a smooth turning
-rate to the root (feature 65). The body-frame root velocities (63, 64) and the pose
-channels are untouched: the speed, the stride and the style stay the step's own, so the
-feet do not skate and nothing drifts off the manifold. Choosing, per step, the one sample
-of hundreds whose root lands on the path picked the least typical decodes instead
-(docs/quality.md: neutral FD 36 straight, 71 along the path that way).
+real motion); this module then makes the walk follow the path by adding a turning rate to
+the root (feature 65). The body-frame root velocities (63, 64) and the pose channels are
+untouched: the speed, the stride and the style stay the step's own, so the feet do not
+skate and nothing drifts off the manifold. Choosing, per step, the one sample of hundreds
+whose root lands on the path picked the least typical decodes instead (docs/quality.md:
+neutral FD 36 straight, 71 along the path that way).
 
-How: the walk's direction of travel (its world velocity, smoothed over about a gait cycle,
-so sway and crab are kept) is compared with the path's tangent (the polyline with its
-corners rounded over ``radius`` metres) at the walk's progress along the path; the
-difference becomes a heading offset, applied smoothly. A few passes then remove the
-lateral error that is left (from the progress estimate and the rounded corners).
+How (``follow_path``): frame by frame the walk aims its direction of travel at the path
+point ``LOOKAHEAD`` metres beyond its nearest point on the path (pure pursuit); the heading
+offset follows that aim with a short lag (``AIM_LAG``) and a turning-rate limit
+(``MAX_TURN_RATE``). The direction of travel is the walk's own, relative to its facing and
+smoothed over about a gait cycle, so its sway and crab stay in the motion.
 """
 from __future__ import annotations
 
 import math
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
 from .features import TURN_VELOCITY, VELOCITY_X, VELOCITY_Z
 
-#: the path's corners are rounded over this arc length (metres, Gaussian sigma): people
-#: do not turn on the spot in mid-walk
-CORNER_RADIUS = 0.5
 #: the travel direction is the world velocity smoothed over this long (seconds, sigma):
 #: about a gait cycle, so the left-right sway of every step stays in the motion
 TRAVEL_SIGMA = 0.5
-#: lateral corrections look this far ahead (metres): a walker aims back at the path
-#: gently, not sideways
-LOOKAHEAD = 2.0
-PASSES = 4
+#: a walker aims at the path this far (metres) beyond its nearest point on it
+LOOKAHEAD = 0.7
+#: the heading offset follows the aim with this time constant (seconds) ...
+AIM_LAG = 0.25
+#: ... turning at most this fast on top of the walk's own turning (rad/s)
+MAX_TURN_RATE = math.radians(120.0)
+#: the path is followed with its corners rounded: its points smoothed over this arc length
+#: (metres, Gaussian sigma), as people do not turn on the spot
+CORNER_ROUNDING = 0.25
 _DS = 0.02   # arc-length sampling of the path tangent (metres)
 
 
@@ -49,26 +51,6 @@ def _gauss(x: np.ndarray, sigma: float) -> np.ndarray:
         return np.convolve(np.pad(x, r, mode="edge"), k, mode="valid")
     return np.stack([np.convolve(np.pad(x[:, j], r, mode="edge"), k, mode="valid")
                      for j in range(x.shape[1])], axis=1)
-
-
-class SmoothTangent:
-    """Unwrapped tangent heading of a polyline as a function of arc length, with the
-    corners rounded over ``radius`` metres (heading 0 faces +Z, as the features)."""
-
-    def __init__(self, points: np.ndarray, radius: float = CORNER_RADIUS):
-        p = np.asarray(points, dtype=np.float64)
-        seg = np.diff(p, axis=0)
-        ln = np.linalg.norm(seg, axis=1)
-        cum = np.concatenate([[0.0], np.cumsum(ln)])
-        self.length = float(cum[-1])
-        n = max(2, int(math.ceil(self.length / _DS)) + 1)
-        self.s = np.linspace(0.0, self.length, n)
-        i = np.clip(np.searchsorted(cum, self.s, side="right") - 1, 0, len(ln) - 1)
-        head = np.unwrap(np.arctan2(seg[:, 0], seg[:, 1]))
-        self.heading = _gauss(head[i], radius / (self.s[1] - self.s[0]))
-
-    def __call__(self, s: np.ndarray) -> np.ndarray:
-        return np.interp(np.asarray(s, dtype=np.float64), self.s, self.heading)
 
 
 def root_track(features: np.ndarray, frame_time: float, start: Tuple[float, float],
@@ -90,19 +72,6 @@ def root_track(features: np.ndarray, frame_time: float, start: Tuple[float, floa
     return pos, h, vel
 
 
-def _signed_offset(pos: np.ndarray, poly) -> np.ndarray:
-    """Signed lateral offset (F,) of points from the polyline (+ = left of the path's
-    direction). A walker facing heading h looks along (sin h, cos h); its left (+h) is
-    (cos h, -sin h)."""
-    _, s = poly.distance(pos)
-    foot = np.empty_like(pos)
-    tang = np.empty(len(s))
-    for j, v in enumerate(s):
-        foot[j], tang[j] = poly.point(float(v))
-    r = pos - foot
-    return r[:, 0] * np.cos(tang) - r[:, 1] * np.sin(tang)
-
-
 def _progress(vel: np.ndarray, frame_time: float) -> Tuple[np.ndarray, np.ndarray]:
     """(travel direction (F,) unwrapped, progress (F,) in metres along it) of world root
     velocities (F, 2)."""
@@ -122,31 +91,87 @@ def travel_distance(features: np.ndarray, frame_time: float) -> float:
 
 
 def follow_path(features: np.ndarray, frame_time: float, poly, start_heading: float,
-                radius: float = CORNER_RADIUS, passes: int = PASSES
-                ) -> Tuple[np.ndarray, float]:
+                lookahead: Optional[float] = None) -> Tuple[np.ndarray, float]:
     """(features with the turning channel bent so the root follows `poly` (a
-    ``synthesis.Polyline``), the start heading to integrate them from)."""
+    ``synthesis.Polyline``), the start heading to integrate them from).
+
+    Frame by frame, the walk aims its direction of travel at the path point `lookahead`
+    metres beyond its own nearest path point (pure pursuit); the heading offset that takes
+    follows that aim with a short lag and a turning-rate limit, on top of the walk's own
+    heading. The walk's sway and crab (its velocity direction relative to its facing,
+    smoothed over about a gait cycle, are kept: the aim is for where it goes)."""
+    look = LOOKAHEAD if lookahead is None else float(lookahead)
     f = np.array(features, dtype=np.float32, copy=True)
     n = f.shape[0]
     if n < 3:
         return f, float(start_heading)
-    tangent = SmoothTangent(poly.p, radius)
-    start = poly.p[0]
-    _, _, vel = root_track(f, frame_time, start, start_heading)
-    travel, progress = _progress(vel, frame_time)
-    # the walk's travel direction, turned onto the path's (unwrapped: start near it)
-    target = tangent(progress)
-    k = round((travel[0] - target[0]) / (2 * math.pi))
-    delta = target - (travel - 2 * math.pi * k)
-    delta = _gauss(delta, TRAVEL_SIGMA / frame_time)
-    for _ in range(int(passes)):
-        g = _apply(f, delta, frame_time)
-        pos, _, _ = root_track(g, frame_time, start, start_heading + delta[0])
-        off = _signed_offset(pos, poly)
-        # aim back at the path over LOOKAHEAD metres: a left offset turns right (-)
-        corr = -np.arctan2(off, LOOKAHEAD)
-        delta = delta + _gauss(corr, 2.0 * TRAVEL_SIGMA / frame_time)
-    return _apply(f, delta, frame_time), float(start_heading + delta[0])
+    dense = _Dense(poly, rounding=CORNER_ROUNDING)
+    # the walk as generated: its own heading, and its direction of travel relative to it
+    _, h_nat, vel = root_track(f, frame_time, (0.0, 0.0), 0.0)
+    travel, _ = _progress(vel, frame_time)
+    crab = travel - _gauss(h_nat, TRAVEL_SIGMA / frame_time)
+    h_smooth = _gauss(h_nat, TRAVEL_SIGMA / frame_time)
+    ft = float(frame_time)
+    alpha = 1.0 - math.exp(-ft / AIM_LAG)
+    max_step = MAX_TURN_RATE * ft
+    vx, vz = f[:, VELOCITY_X].astype(np.float64), f[:, VELOCITY_Z].astype(np.float64)
+    w = f[:, TURN_VELOCITY].astype(np.float64) * ft
+    pos = np.array(poly.p[0], dtype=np.float64)
+    delta = np.zeros(n)
+    h0 = float(start_heading)
+    # start aligned: the walk's initial travel direction onto the path's
+    delta[0] = _wrap(math.atan2(*(dense.point(look) - pos)) - (h0 + h_smooth[0] + crab[0]))
+    idx = 0
+    for t in range(n - 1):
+        h = h0 + h_nat[t] + delta[t]
+        hm = h + 0.5 * w[t]
+        c, s_ = math.cos(hm), math.sin(hm)
+        pos = pos + ft * np.array([vx[t] * c + vz[t] * s_, -vx[t] * s_ + vz[t] * c])
+        idx = dense.nearest(pos, idx)
+        at = dense.s[idx]
+        if idx == len(dense.s) - 1:      # past the end: on along the end's tangent line
+            at += max(0.0, float((pos - dense.p[-1]) @ dense.end_dir))
+        aim = dense.point(at + look) - pos
+        want = math.atan2(aim[0], aim[1]) - (h0 + h_smooth[t + 1] + crab[t + 1])
+        cur = delta[t]
+        err = _wrap(want - cur)
+        step = float(np.clip(alpha * err, -max_step, max_step))
+        delta[t + 1] = cur + step
+    return _apply(f, delta - delta[0], frame_time), float(h0 + delta[0])
+
+
+class _Dense:
+    """A polyline sampled every few centimetres, for nearest-point tracking."""
+
+    def __init__(self, poly, ds: float = _DS, rounding: float = 0.0):
+        self.length = float(poly.length)
+        m = max(2, int(math.ceil(self.length / ds)) + 1)
+        self.s = np.linspace(0.0, self.length, m)
+        self.p = np.array([poly.point(float(v))[0] for v in self.s])
+        if rounding > 0 and m > 3:
+            self.p = _gauss(self.p, rounding / ds)
+            self.p[0], self.p[-1] = poly.p[0], poly.p[-1]
+        self.window = int(math.ceil(1.5 / ds))
+        _, tangent = poly.point(self.length)
+        self.end_dir = np.array([math.sin(tangent), math.cos(tangent)])
+
+    def point(self, s: float) -> np.ndarray:
+        """The path point at arc length s; beyond the end, on the end's tangent line."""
+        s = max(float(s), 0.0)
+        if s > self.length:
+            return self.p[-1] + (s - self.length) * self.end_dir
+        return np.array([np.interp(s, self.s, self.p[:, 0]), np.interp(s, self.s, self.p[:, 1])])
+
+    def nearest(self, q: np.ndarray, prev: int) -> int:
+        """Index of the nearest sample to q, searched from `prev` a little back and ahead
+        (the walk moves along the path; a path crossing itself does not confuse it)."""
+        lo, hi = max(0, prev - self.window // 4), min(len(self.s), prev + self.window)
+        d = ((self.p[lo:hi] - q[None]) ** 2).sum(1)
+        return lo + int(np.argmin(d))
+
+
+def _wrap(a: float) -> float:
+    return (float(a) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _apply(f: np.ndarray, delta: np.ndarray, frame_time: float) -> np.ndarray:

@@ -50,7 +50,7 @@ from . import features
 from . import skeleton as sk
 from .footclean import clean_feet
 from .library import NEUTRAL, Library
-from .pathfollow import follow_path, travel_distance
+from .pathfollow import follow_path, root_track, travel_distance
 from .stitching import DEFAULT_BLEND, integrate_root, stitch
 from .windows import resample
 
@@ -270,8 +270,11 @@ def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Gener
     return out
 
 
-#: along a path (steer mode), the walk's length is corrected at most this many times
+#: along a path (steer mode), the walk's length is corrected at most this many times ...
 MAX_LENGTH_FIXES = 4
+#: ... and then its strides scaled by at most this share to stop at the path's end (the
+#: foot clean-up takes up the difference: 3 % of a 0.7 m stride is 2 cm)
+END_SCALE = 0.04
 
 
 def _sample_walk(library: Library, walk: Sequence[str], style: str, rng: np.random.Generator,
@@ -309,10 +312,25 @@ def _join(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: f
     return feats, spans
 
 
-def _walk_distance(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: float,
-                   blend: int, sigma: float) -> float:
-    """Ground distance (m) the joined walk covers (``pathfollow.travel_distance``)."""
-    return travel_distance(_join(clips, durations, frame_time, blend, sigma)[0], frame_time)
+def _path_miss(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: float,
+               blend: int, sigma: float, poly: "Polyline", heading: float) -> float:
+    """Metres the joined walk, steered onto `poly`, stops short of the path's end (negative:
+    past it)."""
+    feats, h0 = follow_path(_join(clips, durations, frame_time, blend, sigma)[0], frame_time,
+                            poly, heading)
+    return path_end_miss(feats, frame_time, poly, h0)
+
+
+def path_end_miss(features: np.ndarray, frame_time: float, poly: "Polyline",
+                  heading: float) -> float:
+    """Metres from where the walk of `features` (integrated from the path's start and
+    `heading`) stops to the path's end, measured along the path; negative past the end."""
+    pos, _, _ = root_track(features, frame_time, poly.p[0], heading)
+    _, s = poly.distance(pos[-1:])
+    if s[0] < poly.length - 1e-6:
+        return float(poly.length - s[0])
+    end, tangent = poly.point(poly.length)
+    return -float((pos[-1] - end) @ np.array([math.sin(tangent), math.cos(tangent)]))
 
 
 def _clip_frames(duration: float, frame_time: float) -> int:
@@ -474,7 +492,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         if steer:
             # the walk's length onto the path's: add or drop steps before the end while
             # that brings the sampled walk's distance nearer (the same draws otherwise)
-            miss = poly.length - _walk_distance(chosen, durations, ft, blend, sigma)
+            miss = _path_miss(chosen, durations, ft, blend, sigma, poly, float(start_heading))
             for _ in range(MAX_LENGTH_FIXES):
                 change = int(round(miss / max(steady_stride, 0.05)))
                 if change == 0:
@@ -485,7 +503,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                 rng.bit_generator.state = state   # the same draws, one pair more or less
                 c2, d2 = _sample_walk(library, longer, style, rng, seeds, z, straight,
                                       consistent, float(start_heading))
-                miss2 = poly.length - _walk_distance(c2, d2, ft, blend, sigma)
+                miss2 = _path_miss(c2, d2, ft, blend, sigma, poly, float(start_heading))
                 if abs(miss2) >= abs(miss):
                     break
                 walk, chosen, durations, miss = longer, c2, d2, miss2
@@ -525,8 +543,19 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
             i += 1
 
     feats, spans = _join(chosen, durations, ft, blend, sigma)
+    feats_unsteered = feats
     if steer:
-        feats, start_heading = follow_path(feats, ft, poly, float(start_heading))
+        h_in = float(start_heading)
+        feats, start_heading = follow_path(feats, ft, poly, h_in)
+        # the last fraction of a step: every stride a little longer or shorter (at most
+        # END_SCALE), so that the walk stops at the path's end
+        miss = path_end_miss(feats, ft, poly, start_heading)
+        travel = travel_distance(feats, ft)
+        if travel > 0.5 and abs(miss) > 0.02:
+            scale = float(np.clip((travel + miss) / travel, 1.0 - END_SCALE, 1.0 + END_SCALE))
+            raw = feats_unsteered.copy()
+            raw[:, [features.VELOCITY_X, features.VELOCITY_Z]] *= scale
+            feats, start_heading = follow_path(raw, ft, poly, h_in)
     elif poly is None and STEER_STRAIGHT and feats.shape[0] > 2:
         ahead = np.array([math.sin(start_heading), math.cos(start_heading)])
         line = Polyline(np.stack([start_pos, start_pos + ahead * (travel_distance(feats, ft) + 5.0)]))
