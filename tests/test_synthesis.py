@@ -205,3 +205,39 @@ def test_path_walks_steer_by_default(lib):
         assert len(g2.primitives) > len(g.primitives)
     with pytest.raises(ValueError, match="path_mode"):
         synthesis.generate_motion(lib, seed=0, path=short, path_mode="teleport")
+
+
+def walk_speed(g):
+    """Mean speed (m/s) over the steady steps (starts and stops keep their own pace)."""
+    steady = [(s, n) for name, s, n in g.primitives if "begin" not in name and "end" not in name]
+    a, b = steady[0][0], steady[-1][0] + steady[-1][1] - 1
+    tr = g.positions[:, 0, [0, 2]]
+    return float(np.linalg.norm(tr[b] - tr[a]) / ((b - a) * g.frame_time))
+
+
+def test_target_speed_is_met_within_the_style_range(lib):
+    slow, natural, fast = synthesis.speed_range(lib, "neutral")
+    assert 0 < slow < natural < fast
+    free = np.mean([walk_speed(synthesis.generate_motion(lib, steps=10, seed=s)) for s in range(3)])
+    for target in (0.88 * free, 1.12 * free):
+        got = np.mean([walk_speed(synthesis.generate_motion(lib, steps=10, seed=s, speed=target))
+                       for s in range(3)])
+        assert abs(got - target) < 0.05 * target, (target, got, free)
+    with pytest.raises(ValueError, match="speed"):
+        synthesis.generate_motion(lib, steps=4, speed=-1.0)
+
+
+def test_retimed_steps_keep_their_stride():
+    clips = np.zeros((2, 30, 66), np.float32)
+    clips[:, :, 64] = 1.0                       # 1 m/s forward
+    clips[:, :, 65] = 0.2
+    d = np.array([0.5, 0.6])
+    fast, d2 = synthesis.retime_steps(clips, d, 1.1)
+    np.testing.assert_allclose(d2, d / 1.1, rtol=2e-3)      # (speed from the chord of the turn)
+    np.testing.assert_allclose(fast[:, :, 64], 1.1, rtol=2e-3)
+    _, e0, h0 = stitching.integrate_root(clips, d, (0.0, 0.0), 0.0)
+    _, e1, h1 = stitching.integrate_root(fast, d2, (0.0, 0.0), 0.0)
+    np.testing.assert_allclose(e1, e0, atol=1e-5)     # the same stride and turn ...
+    np.testing.assert_allclose(h1, h0, atol=1e-6)
+    slow, d3 = synthesis.retime_steps(clips, d, 0.1)  # ... and at most TEMPO slower
+    np.testing.assert_allclose(d3, d * synthesis.TEMPO, rtol=1e-6)

@@ -245,12 +245,43 @@ def instance_geometry(library: Library, primitive: str, style: str = NEUTRAL
     return library.derived(("geometry", primitive, style), make)
 
 
+def instance_speeds(library: Library, primitive: str, style: str = NEUTRAL) -> np.ndarray:
+    """Ground speed (m/s) of each step of the primitive's latent pool: its displacement
+    (``instance_geometry``) over its duration."""
+    def make():
+        end, _ = instance_geometry(library, primitive, style)
+        d = library.pool_durations(primitive, style)
+        if d is None or len(d) != len(end):
+            d = np.full(len(end), math.exp(library.duration_model(primitive, style).mean))
+        return np.linalg.norm(end, axis=1) / np.maximum(d, 1e-3)
+    return library.derived(("speeds", primitive, style), make)
+
+
+def speed_range(library: Library, style: str = NEUTRAL, action: str = "walk"
+                ) -> Tuple[float, float, float]:
+    """(slow, natural, fast) walking speeds (m/s) of a style: the 10th percentile of its
+    steady steps' speeds played ``TEMPO`` times slower, the median, and the 90th played
+    ``TEMPO`` times faster: about the range a target speed (``generate_motion(speed=)``)
+    is met in."""
+    g = library.graph(action)
+    names = [n for n in library.primitive_names(action) if n not in g.begin and n not in g.end]
+    v = np.concatenate([instance_speeds(library, n, style) for n in names or
+                        library.primitive_names(action)])
+    lo, mid, hi = np.percentile(v, [10, 50, 90])
+    return float(lo / TEMPO), float(mid), float(hi * TEMPO)
+
+
+#: with a target speed, a step's relative speed error counts this much in its choice
+SPEED_WEIGHT = 3.0
+
+
 def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Generator,
-                     k: Optional[int] = None, heading: float = 0.0, style: str = NEUTRAL
-                     ) -> List[int]:
+                     k: Optional[int] = None, heading: float = 0.0, style: str = NEUTRAL,
+                     speed: Optional[float] = None) -> List[int]:
     """Per step of `walk`, the training instance (of k drawn) whose root motion keeps the
     walk nearest the straight line ahead (lateral offset in metres + heading error in
-    radians), planned step by step from the instances' own displacements."""
+    radians), planned step by step from the instances' own displacements; with `speed`
+    (m/s), also nearest that speed (``SPEED_WEIGHT`` x the relative error)."""
     k = STRAIGHT_CANDIDATES if k is None else int(k)
     pos, head = np.zeros(2), float(heading)
     ahead = np.array([math.sin(heading), math.cos(heading)])
@@ -264,6 +295,9 @@ def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Gener
         nh = head + dh[cand]
         lateral = np.abs(new[:, 0] * ahead[1] - new[:, 1] * ahead[0])
         cost = lateral + np.abs(_wrap(nh - heading)) + STRAIGHT_TURN_WEIGHT * np.abs(dh[cand])
+        if speed is not None:
+            v = instance_speeds(library, name, style)[cand]
+            cost = cost + SPEED_WEIGHT * np.abs(v - speed) / max(speed, 0.1)
         j = int(np.argmin(cost))
         out.append(int(cand[j]))
         pos, head = new[j], float(nh[j])
@@ -279,13 +313,15 @@ END_SCALE = 0.04
 
 def _sample_walk(library: Library, walk: Sequence[str], style: str, rng: np.random.Generator,
                  seeds: np.ndarray, z: str, straight: bool, consistent: bool,
-                 heading: float) -> Tuple[List[np.ndarray], List[float]]:
+                 heading: float, speed: Optional[float] = None, action: str = "walk"
+                 ) -> Tuple[List[np.ndarray], List[float]]:
     """(clips, durations) of every step of `walk`: one batched sample call per primitive;
     with posterior latents each step's training instance is chosen to keep the walk
     straight ahead (``straight_indices``)."""
     picks = None
     if z != "prior" and straight:
-        picks = straight_indices(library, walk, rng, heading=heading, style=style)
+        picks = straight_indices(library, walk, rng, heading=heading, style=style,
+                                 speed=speed)
     order = {}
     for i, name in enumerate(walk):
         order.setdefault(name, []).append(i)
@@ -296,9 +332,33 @@ def _sample_walk(library: Library, walk: Sequence[str], style: str, rng: np.rand
                                 indices=sel)
         if consistent:
             batch = consistent_velocities(batch, d, name)
+        g = library.graph(action)
+        if speed is not None and name not in g.begin and name not in g.end:
+            batch, d = retime_steps(batch, d, speed)   # starts and stops keep their own
         for j, i in enumerate(idx):
             clips[i] = (batch[j], float(d[j]))
     return [c for c, _ in clips], [d for _, d in clips]
+
+
+#: a step may be played at most this much faster (and 1/TEMPO slower) to meet a target
+#: speed: its cadence changes, its stride and its planted feet stay as they are
+TEMPO = 1.2
+
+
+def retime_steps(clips: np.ndarray, durations: np.ndarray, speed: float,
+                 tempo: float = TEMPO) -> Tuple[np.ndarray, np.ndarray]:
+    """Steps (K, T, 66) played faster or slower (each by at most `tempo`) towards `speed`
+    m/s: durations divided and the root's velocities (ground and turning) multiplied by
+    the same rate, so the stride and the planted feet are kept."""
+    c = np.array(clips, dtype=np.float32, copy=True)
+    d = np.asarray(durations, dtype=np.float64)
+    _, end, turn = integrate_root(c, d, (0.0, 0.0), 0.0)
+    # forward progress (the step's sideways sway does not count), over its duration
+    ahead = end[:, 0] * np.sin(0.5 * turn) + end[:, 1] * np.cos(0.5 * turn)
+    v = np.maximum(ahead, 0.0) / np.maximum(d, 1e-3)
+    rate = np.clip(float(speed) / np.maximum(v, 1e-3), 1.0 / tempo, tempo)
+    c[:, :, 63:66] *= rate[:, None, None].astype(np.float32)
+    return c, d / rate
 
 
 def _join(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: float,
@@ -449,11 +509,12 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                     path=None, action: str = "walk", candidates: Optional[int] = None,
                     clean: bool = True, blend: int = DEFAULT_BLEND, consistent: bool = False,
                     z: str = DEFAULT_Z, rigid: bool = True, straight: bool = True,
-                    smooth: Optional[float] = None, path_mode: Optional[str] = None
-                    ) -> GeneratedMotion:
+                    smooth: Optional[float] = None, path_mode: Optional[str] = None,
+                    speed: Optional[float] = None) -> GeneratedMotion:
     """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres;
     path_mode "steer" or "select" (``PATH_MODES``; None: "select" when `candidates` is
-    given, else "steer")."""
+    given, else "steer"); speed: target walking speed (m/s), met by the choice of steps
+    (``speed_range``) and by playing each at most ``TEMPO`` times faster or slower."""
     t0 = time.perf_counter()
     library.check_style(style)
     graph = library.graph(action)
@@ -472,6 +533,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         n_cand = 1 if candidates is None else int(candidates)
     if n_cand < 1:
         raise ValueError(f"candidates must be >= 1, got {n_cand}")
+    if speed is not None and not (math.isfinite(float(speed)) and float(speed) > 0):
+        raise ValueError(f"speed must be a positive number of m/s, got {speed!r}")
     if path_mode is None:
         path_mode = "select" if candidates is not None else DEFAULT_PATH_MODE
     if path_mode not in PATH_MODES:
@@ -488,7 +551,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     if n_cand == 1 and (poly is None or steer):
         state = rng.bit_generator.state
         chosen, durations = _sample_walk(library, walk, style, rng, seeds, z, straight,
-                                         consistent, float(start_heading))
+                                         consistent, float(start_heading), speed, action)
         if steer:
             # the walk's length onto the path's: add or drop steps before the end while
             # that brings the sampled walk's distance nearer (the same draws otherwise)
@@ -502,7 +565,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                     break
                 rng.bit_generator.state = state   # the same draws, one pair more or less
                 c2, d2 = _sample_walk(library, longer, style, rng, seeds, z, straight,
-                                      consistent, float(start_heading))
+                                      consistent, float(start_heading), speed, action)
                 miss2 = _path_miss(c2, d2, ft, blend, sigma, poly, float(start_heading))
                 if abs(miss2) >= abs(miss):
                     break
