@@ -100,3 +100,23 @@ def test_real_walks_follow_a_route_with_corners(quality_run, tmp_path):
     assert gen["jerk_m_s3"] <= 1.5 * real["jerk_m_s3"]
     assert gen["contact_frac"] >= 0.85 * real["contact_frac"]
     assert gen["skate_speed_cm_s"] <= 1.3 * real["skate_speed_cm_s"]
+
+
+def test_real_walks_stand_on_uneven_ground(quality_run):
+    """On a 10-degree slope with 30 cm bumps (issue 13's ground figure): every planted foot
+    joint stands as high above the terrain under it as above the flat floor, within 2 cm."""
+    from locostyle import skeleton as sk
+    from locostyle import terrain
+    lib, _, _ = quality_run
+    feet = [sk.FOOT_L, sk.TOES_L, sk.FOOT_R, sk.TOES_R]
+    ground = terrain.slope_and_bumps(slope_deg=10.0, bump=0.3)
+    for seed in range(3):
+        flat = synthesis.generate_motion(lib, steps=14, seed=400 + seed)
+        g = synthesis.generate_motion(lib, steps=14, seed=400 + seed, ground=ground)
+        q = g.positions[:, feet].astype(np.float64)
+        qf = flat.positions[:, feet].astype(np.float64)
+        rest = np.percentile(qf[..., 1], 2, axis=0)
+        speed = np.linalg.norm(np.gradient(qf[..., [0, 2]], axis=0), axis=-1) / g.frame_time
+        planted = (qf[..., 1] - rest < 0.03) & (speed < 0.5)   # the evaluator's contacts
+        above = q[..., 1] - ground(q[..., 0], q[..., 2])
+        assert np.abs(above - qf[..., 1])[planted].max() < 0.02

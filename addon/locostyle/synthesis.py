@@ -281,12 +281,14 @@ def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Gener
     """Per step of `walk`, the training instance (of k drawn) whose root motion keeps the
     walk nearest the straight line ahead (lateral offset in metres + heading error in
     radians), planned step by step from the instances' own displacements; with `speed`
-    (m/s), also nearest that speed (``SPEED_WEIGHT`` x the relative error)."""
+    (m/s, one for all steps or one per step), also nearest that speed (``SPEED_WEIGHT`` x
+    the relative error)."""
     k = STRAIGHT_CANDIDATES if k is None else int(k)
+    speeds = None if speed is None else np.broadcast_to(np.asarray(speed, np.float64), (len(walk),))
     pos, head = np.zeros(2), float(heading)
     ahead = np.array([math.sin(heading), math.cos(heading)])
     out = []
-    for name in walk:
+    for i, name in enumerate(walk):
         end, dh = instance_geometry(library, name, style)
         cand = rng.integers(0, len(dh), size=int(k))
         c, s_ = math.cos(head), math.sin(head)
@@ -295,9 +297,9 @@ def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Gener
         nh = head + dh[cand]
         lateral = np.abs(new[:, 0] * ahead[1] - new[:, 1] * ahead[0])
         cost = lateral + np.abs(_wrap(nh - heading)) + STRAIGHT_TURN_WEIGHT * np.abs(dh[cand])
-        if speed is not None:
+        if speeds is not None:
             v = instance_speeds(library, name, style)[cand]
-            cost = cost + SPEED_WEIGHT * np.abs(v - speed) / max(speed, 0.1)
+            cost = cost + SPEED_WEIGHT * np.abs(v - speeds[i]) / max(speeds[i], 0.1)
         j = int(np.argmin(cost))
         out.append(int(cand[j]))
         pos, head = new[j], float(nh[j])
@@ -319,6 +321,8 @@ def _sample_walk(library: Library, walk: Sequence[str], style: str, rng: np.rand
     with posterior latents each step's training instance is chosen to keep the walk
     straight ahead (``straight_indices``)."""
     picks = None
+    if callable(speed):   # a speed profile over the distance walked: one target per step
+        speed = step_speeds(library, walk, style, speed)
     if z != "prior" and straight:
         picks = straight_indices(library, walk, rng, heading=heading, style=style,
                                  speed=speed)
@@ -334,10 +338,27 @@ def _sample_walk(library: Library, walk: Sequence[str], style: str, rng: np.rand
             batch = consistent_velocities(batch, d, name)
         g = library.graph(action)
         if speed is not None and name not in g.begin and name not in g.end:
-            batch, d = retime_steps(batch, d, speed)   # starts and stops keep their own
+            target = np.broadcast_to(np.asarray(speed, np.float64), (len(walk),))[idx]
+            batch, d = retime_steps(batch, d, target)   # starts and stops keep their own
         for j, i in enumerate(idx):
             clips[i] = (batch[j], float(d[j]))
     return [c for c, _ in clips], [d for _, d in clips]
+
+
+def step_speeds(library: Library, walk: Sequence[str], style: str, profile) -> np.ndarray:
+    """Target speed (m/s) of each step of `walk` from a speed profile ``profile(metres
+    walked so far)``, the distance counted in the style's typical strides."""
+    out = np.empty(len(walk))
+    walked = 0.0
+    for i, name in enumerate(walk):
+        v = float(profile(walked))
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"speed profile gave {v!r} m/s at {walked:.2f} m: expected a "
+                             "positive number")
+        out[i] = v
+        end, _ = instance_geometry(library, name, style)
+        walked += float(np.median(np.linalg.norm(end, axis=1)))
+    return out
 
 
 #: a step may be played at most this much faster (and 1/TEMPO slower) to meet a target
@@ -345,7 +366,7 @@ def _sample_walk(library: Library, walk: Sequence[str], style: str, rng: np.rand
 TEMPO = 1.2
 
 
-def retime_steps(clips: np.ndarray, durations: np.ndarray, speed: float,
+def retime_steps(clips: np.ndarray, durations: np.ndarray, speed,
                  tempo: float = TEMPO) -> Tuple[np.ndarray, np.ndarray]:
     """Steps (K, T, 66) played faster or slower (each by at most `tempo`) towards `speed`
     m/s: durations divided and the root's velocities (ground and turning) multiplied by
@@ -356,7 +377,7 @@ def retime_steps(clips: np.ndarray, durations: np.ndarray, speed: float,
     # forward progress (the step's sideways sway does not count), over its duration
     ahead = end[:, 0] * np.sin(0.5 * turn) + end[:, 1] * np.cos(0.5 * turn)
     v = np.maximum(ahead, 0.0) / np.maximum(d, 1e-3)
-    rate = np.clip(float(speed) / np.maximum(v, 1e-3), 1.0 / tempo, tempo)
+    rate = np.clip(np.asarray(speed, np.float64) / np.maximum(v, 1e-3), 1.0 / tempo, tempo)
     c[:, :, 63:66] *= rate[:, None, None].astype(np.float32)
     return c, d / rate
 
@@ -510,11 +531,14 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                     clean: bool = True, blend: int = DEFAULT_BLEND, consistent: bool = False,
                     z: str = DEFAULT_Z, rigid: bool = True, straight: bool = True,
                     smooth: Optional[float] = None, path_mode: Optional[str] = None,
-                    speed: Optional[float] = None) -> GeneratedMotion:
+                    speed=None, ground=None) -> GeneratedMotion:
     """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres;
     path_mode "steer" or "select" (``PATH_MODES``; None: "select" when `candidates` is
-    given, else "steer"); speed: target walking speed (m/s), met by the choice of steps
-    (``speed_range``) and by playing each at most ``TEMPO`` times faster or slower."""
+    given, else "steer"); speed: target walking speed (m/s), or a function of the metres
+    walked giving it, met by the choice of steps (``speed_range``) and by playing each at
+    most ``TEMPO`` times faster or slower; ground: a terrain ``ground(x, z) -> y`` (arrays,
+    metres; ``terrain.HeightField``) the walk is put on, planted feet on its surface
+    (``terrain.place_on_ground``; with ``clean=True``)."""
     t0 = time.perf_counter()
     library.check_style(style)
     graph = library.graph(action)
@@ -533,8 +557,10 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         n_cand = 1 if candidates is None else int(candidates)
     if n_cand < 1:
         raise ValueError(f"candidates must be >= 1, got {n_cand}")
-    if speed is not None and not (math.isfinite(float(speed)) and float(speed) > 0):
-        raise ValueError(f"speed must be a positive number of m/s, got {speed!r}")
+    if speed is not None and not callable(speed) and \
+            not (math.isfinite(float(speed)) and float(speed) > 0):
+        raise ValueError(f"speed must be a positive number of m/s (or a function of the "
+                         f"metres walked), got {speed!r}")
     if path_mode is None:
         path_mode = "select" if candidates is not None else DEFAULT_PATH_MODE
     if path_mode not in PATH_MODES:
@@ -637,6 +663,9 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     if clean and positions.shape[0] > 3:
         positions, stats = clean_feet(positions, ft, bone_lengths=bones, primitives=prims)
         before, after = stats["sliding_before"], stats["sliding_after"]
+        if ground is not None:
+            from .terrain import place_on_ground
+            positions = place_on_ground(positions, ft, ground, bones, prims)
     out = GeneratedMotion(positions=positions, frame_time=ft, primitives=prims, style=style,
                           features=feats, durations=durations, sliding_before=before,
                           sliding_after=after)
