@@ -116,58 +116,79 @@ def follow_path(features: np.ndarray, frame_time: float, poly, start_heading: fl
     max_step = MAX_TURN_RATE * ft
     vx, vz = f[:, VELOCITY_X].astype(np.float64), f[:, VELOCITY_Z].astype(np.float64)
     w = f[:, TURN_VELOCITY].astype(np.float64) * ft
-    pos = np.array(poly.p[0], dtype=np.float64)
-    delta = np.zeros(n)
     h0 = float(start_heading)
-    # start aligned: the walk's initial travel direction onto the path's
-    delta[0] = _wrap(math.atan2(*(dense.point(look) - pos)) - (h0 + h_smooth[0] + crab[0]))
+    # the loop runs on plain floats (it is per frame: numpy's call overhead would dominate)
+    vx, vz, w = vx.tolist(), vz.tolist(), w.tolist()
+    h_nat_l, aim_off = h_nat.tolist(), (h0 + h_smooth + crab).tolist()
+    x, z = float(poly.p[0][0]), float(poly.p[0][1])
+    delta = [0.0] * n
+    ax, az = dense.point(look)
+    delta[0] = _wrap(math.atan2(ax - x, az - z) - aim_off[0])
     idx = 0
+    last = dense.m - 1
+    ex, ez = dense.end_dir
     for t in range(n - 1):
-        h = h0 + h_nat[t] + delta[t]
-        hm = h + 0.5 * w[t]
+        hm = h0 + h_nat_l[t] + delta[t] + 0.5 * w[t]
         c, s_ = math.cos(hm), math.sin(hm)
-        pos = pos + ft * np.array([vx[t] * c + vz[t] * s_, -vx[t] * s_ + vz[t] * c])
-        idx = dense.nearest(pos, idx)
-        at = dense.s[idx]
-        if idx == len(dense.s) - 1:      # past the end: on along the end's tangent line
-            at += max(0.0, float((pos - dense.p[-1]) @ dense.end_dir))
-        aim = dense.point(at + look) - pos
-        want = math.atan2(aim[0], aim[1]) - (h0 + h_smooth[t + 1] + crab[t + 1])
-        cur = delta[t]
-        err = _wrap(want - cur)
-        step = float(np.clip(alpha * err, -max_step, max_step))
-        delta[t + 1] = cur + step
+        x += ft * (vx[t] * c + vz[t] * s_)
+        z += ft * (-vx[t] * s_ + vz[t] * c)
+        idx = dense.nearest(x, z, idx)
+        at = idx * dense.ds
+        if idx == last:                  # past the end: on along the end's tangent line
+            at = dense.length + max(0.0, (x - dense.px[last]) * ex + (z - dense.pz[last]) * ez)
+        ax, az = dense.point(at + look)
+        want = math.atan2(ax - x, az - z) - aim_off[t + 1]
+        err = _wrap(want - delta[t])
+        delta[t + 1] = delta[t] + min(max(alpha * err, -max_step), max_step)
+    delta = np.asarray(delta)
     return _apply(f, delta - delta[0], frame_time), float(h0 + delta[0])
 
 
 class _Dense:
-    """A polyline sampled every few centimetres, for nearest-point tracking."""
+    """A polyline sampled every few centimetres (uniformly in arc length), for
+    nearest-point tracking."""
 
     def __init__(self, poly, ds: float = _DS, rounding: float = 0.0):
         self.length = float(poly.length)
         m = max(2, int(math.ceil(self.length / ds)) + 1)
-        self.s = np.linspace(0.0, self.length, m)
-        self.p = np.array([poly.point(float(v))[0] for v in self.s])
+        self.m, self.ds = m, self.length / (m - 1)
+        s = np.linspace(0.0, self.length, m)
+        p = np.stack([np.interp(s, poly.cum, poly.p[:, 0]), np.interp(s, poly.cum, poly.p[:, 1])], 1)
         if rounding > 0 and m > 3:
-            self.p = _gauss(self.p, rounding / ds)
-            self.p[0], self.p[-1] = poly.p[0], poly.p[-1]
-        self.window = int(math.ceil(1.5 / ds))
+            p = _gauss(p, rounding / self.ds)
+            p[0], p[-1] = poly.p[0], poly.p[-1]
+        self.px, self.pz = p[:, 0].tolist(), p[:, 1].tolist()
         _, tangent = poly.point(self.length)
-        self.end_dir = np.array([math.sin(tangent), math.cos(tangent)])
+        self.end_dir = (math.sin(tangent), math.cos(tangent))
 
-    def point(self, s: float) -> np.ndarray:
+    def point(self, s: float) -> Tuple[float, float]:
         """The path point at arc length s; beyond the end, on the end's tangent line."""
-        s = max(float(s), 0.0)
-        if s > self.length:
-            return self.p[-1] + (s - self.length) * self.end_dir
-        return np.array([np.interp(s, self.s, self.p[:, 0]), np.interp(s, self.s, self.p[:, 1])])
+        if s >= self.length:
+            d = s - self.length
+            return self.px[-1] + d * self.end_dir[0], self.pz[-1] + d * self.end_dir[1]
+        u = max(s, 0.0) / self.ds
+        i = min(int(u), self.m - 2)
+        f = u - i
+        return (self.px[i] + f * (self.px[i + 1] - self.px[i]),
+                self.pz[i] + f * (self.pz[i + 1] - self.pz[i]))
 
-    def nearest(self, q: np.ndarray, prev: int) -> int:
-        """Index of the nearest sample to q, searched from `prev` a little back and ahead
-        (the walk moves along the path; a path crossing itself does not confuse it)."""
-        lo, hi = max(0, prev - self.window // 4), min(len(self.s), prev + self.window)
-        d = ((self.p[lo:hi] - q[None]) ** 2).sum(1)
-        return lo + int(np.argmin(d))
+    def nearest(self, x: float, z: float, prev: int) -> int:
+        """Index of the sample nearest (x, z), walked to from `prev` (the walk moves a
+        little each frame, so a path crossing itself does not confuse it)."""
+        px, pz = self.px, self.pz
+        i = prev
+        d = (px[i] - x) ** 2 + (pz[i] - z) ** 2
+        while i + 1 < self.m:
+            e = (px[i + 1] - x) ** 2 + (pz[i + 1] - z) ** 2
+            if e > d:
+                break
+            i, d = i + 1, e
+        while i > 0:
+            e = (px[i - 1] - x) ** 2 + (pz[i - 1] - z) ** 2
+            if e >= d:
+                break
+            i, d = i - 1, e
+        return i
 
 
 def _wrap(a: float) -> float:
