@@ -5,7 +5,8 @@
  *   ls_nn.h      layers, Adam, ConvAE, VAE and CVAE (training and sampling)
  *   ls_store.h   versioned, checksummed, atomically saved tensor files
  *   ls_motion.h  motion features (66-number frames), contacts
- *   ls_pose.h    rotations from positions, two-bone leg IK */
+ *   ls_pose.h    rotations from positions, two-bone leg IK
+ *   ls_crowd.h   reciprocal collision avoidance (ORCA) for crowds */
 #ifndef LOCOSTYLE_H
 #define LOCOSTYLE_H
 #include "ls_common.h"
@@ -14,4 +15,5 @@
 #include "ls_store.h"
 #include "ls_motion.h"
 #include "ls_pose.h"
+#include "ls_crowd.h"
 #endif

@@ -33,7 +33,7 @@ void ls_test_run(const char *name, ls_test_fn fn)
 
 /* Suites: each area of the core provides one (weak, so a missing suite is skipped). */
 #define SUITES(X) X(tests_common) X(tests_bvh) X(tests_fk) X(tests_layers) \
-    X(tests_models) X(tests_gemm) X(tests_bf16) X(tests_store) X(tests_motion) X(tests_pose) X(tests_hardening)
+    X(tests_models) X(tests_gemm) X(tests_bf16) X(tests_store) X(tests_motion) X(tests_pose) X(tests_crowd) X(tests_hardening)
 #define DECLARE(s) extern void s(void) __attribute__((weak));
 SUITES(DECLARE)
 #define CALL(s) if (s) s();
