@@ -25,4 +25,5 @@ int ls_bind_nn(PyObject *module);
 int ls_bind_store(PyObject *module);
 int ls_bind_motion(PyObject *module);
 int ls_bind_pose(PyObject *module);
+int ls_bind_crowd(PyObject *module);
 #endif

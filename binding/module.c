@@ -1,5 +1,5 @@
 /* module.c - the locostyle._native extension module: creates the exception
- * classes and lets each area (bvh, nn, store, motion) add its functions. */
+ * classes and lets each area (bvh, nn, store, motion, pose, crowd) add its functions. */
 #include "bind_util.h"
 
 ls_module_state *ls_bind_state(PyObject *module)
@@ -47,7 +47,7 @@ static int module_exec(PyObject *m)
     if (PyModule_AddObject(m, "ModelError", st->model_error) < 0) return -1;
     if (PyModule_AddObject(m, "Cancelled", st->cancelled) < 0) return -1;
     if (ls_bind_bvh(m) < 0 || ls_bind_nn(m) < 0 || ls_bind_store(m) < 0 || ls_bind_motion(m) < 0 ||
-        ls_bind_pose(m) < 0)
+        ls_bind_pose(m) < 0 || ls_bind_crowd(m) < 0)
         return -1;
     return 0;
 }
