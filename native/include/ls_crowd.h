@@ -54,7 +54,7 @@
  * pairs by index.
  *
  * Memory: each call allocates its workspace in ONE allocation (about
- * 50 * n + 80 * min(max_neighbors, n) bytes) and frees it before returning;
+ * 45 * n + 80 * min(max_neighbors, n) bytes) and frees it before returning;
  * there is no global state, so concurrent calls on different buffers are safe.
  * out_vel must not overlap any input array. */
 #ifndef LS_CROWD_H
