@@ -14,7 +14,8 @@ horizon, each pair sharing the avoidance (ORCA, van den Berg et al. 2011, as in 
   neighbours of an agent whose constraints could not all be met avoid the motion it chose
   fully, and where two discs would still overlap after the step their end points are
   pushed apart (each by its share, within its max speed). 4 x 10 agents crossing at a
-  right angle, radius 0.25: closest centres 0.39 m with plain ORCA, 0.49 m with the passes;
+  right angle, radius 0.25: closest centres 0.39-0.42 m with plain ORCA, 0.475-0.49 m with
+  the passes (4 x 250: 0.31 against 0.455 m);
 * ``max_speed`` 0 makes an agent static (new velocity 0); its neighbours then take the
   whole avoidance instead of half. ``responsibility`` weights share it unevenly: agent i
   takes ``w_i / (w_i + w_j)`` of the conflict with j; an agent of weight 0 does not avoid

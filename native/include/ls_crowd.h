@@ -28,9 +28,13 @@
  *    overlap at the end of the step (pos + velocity * dt), both end points are
  *    moved apart along the line between them, each by its share, in that many
  *    Gauss-Seidel sweeps over the pairs in index order, every velocity staying
- *    within its max speed.  In dense 4-way crossings plain ORCA lets discs
- *    overlap by up to 0.1 m (radius 0.25); with both passes by about 0.02 m
- *    (tests/test_avoidance.py, native/tests/test_crowd.c).
+ *    within its max speed.  Measured with discs of radius 0.25: in the tests'
+ *    4 x 10 crossing plain ORCA lets two discs overlap by 0.08-0.11 m, with both
+ *    passes by at most 0.025 m; in a 4 x 250 crossing 0.19 m against 0.045 m
+ *    (native/tests/test_crowd.c, tests/test_avoidance.py, bench/RESULTS.md).
+ * ORCA plans no routes: an agent heading exactly at the centre of one standing
+ * still slows down and stops in front of it (perfect symmetry, as in RVO2); a
+ * random offset of about 1 mm/s in the preferred velocities breaks such ties.
  * dense_pass = 0 and contact_iterations = 0 give plain ORCA as in RVO2.
  *
  * Sharing the avoidance: agent i takes the share w_i / (w_i + w_j) of the
