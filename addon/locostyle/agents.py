@@ -1,0 +1,312 @@
+"""Crowds of agents with routes and goals: plan them together, then synthesise each walk.
+
+``plan_crowd(agents)`` moves every agent as a disc on the ground plane, step by step
+(``dt``): each wants to go along its route at its own speed (pure pursuit of a point a
+little ahead on the route, slowing into its goal), and reciprocal avoidance (ORCA, in C:
+``locostyle.avoidance``) turns those preferred velocities into velocities that keep every
+pair apart, so agents slow down, wait or side-step for each other. The result is each
+agent's planned ground track over time.
+
+``synthesise_crowd(library, agents, plans)`` then walks every agent along its planned
+track with the style's own steps (``synthesis.generate_motion`` along a path: typical
+steps, the heading steered onto the track, the foot clean-up), with a speed profile taken
+from the plan, so it passes each point of its track about when the plan does; the
+``timing`` step retimes the result to the plan within what looks natural (see
+``retime_to_plan``). ``closest_approach`` measures what the artist gets: the smallest
+distance between any two agents' hips over time.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from . import synthesis
+from .library import NEUTRAL, Library
+
+#: radius (m) of an agent's disc in the plan: two agents' planned tracks stay twice that
+#: apart; the walks follow them within about 10 cm (the hips stay >= 0.45 m apart)
+AGENT_RADIUS = 0.35
+#: planning time step (s) and how far ahead avoidance looks (s)
+PLAN_DT = 0.1
+TIME_HORIZON = 2.0
+NEIGHBOR_DIST = 4.0
+MAX_NEIGHBORS = 12
+#: an agent aims at the route point this far (m) beyond its nearest one ...
+PLAN_LOOKAHEAD = 1.0
+#: ... slows into its goal over this many seconds, and has arrived within this (m)
+ARRIVE_TIME = 1.0
+ARRIVE_RADIUS = 0.2
+#: an agent that has moved less than SETTLE_MOVE (m) in SETTLE_TIME (s) within SETTLE_RADIUS
+#: (m) of its goal (others stand on it) stops there: it has arrived as near as it can
+SETTLE_TIME = 2.0
+SETTLE_MOVE = 0.15
+SETTLE_RADIUS = 1.5
+
+
+@dataclass
+class Agent:
+    """One character of a crowd: where it goes and how.
+
+    route: (N >= 2, 2) ground points (x, z) in metres, its last point the goal; style: a
+    style of the library; speed: preferred walking speed (m/s; None: the style's natural
+    speed, ``synthesis.speed_range``); delay: seconds before it sets off."""
+    route: np.ndarray
+    style: str = NEUTRAL
+    speed: Optional[float] = None
+    radius: float = AGENT_RADIUS
+    delay: float = 0.0
+
+    def __post_init__(self):
+        self.route = synthesis.path_polyline(self.route)
+        if self.speed is not None and not (math.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"agent speed must be a positive number of m/s, got {self.speed!r}")
+        if not (math.isfinite(self.radius) and self.radius > 0):
+            raise ValueError(f"agent radius must be a positive number of metres, got {self.radius!r}")
+        if not (math.isfinite(self.delay) and self.delay >= 0):
+            raise ValueError(f"agent delay must be >= 0 seconds, got {self.delay!r}")
+
+
+@dataclass
+class Plan:
+    """An agent's planned ground track: positions (T, 2) at times (T,) seconds."""
+    times: np.ndarray
+    positions: np.ndarray
+    arrival: Optional[float] = None      # seconds, None if it did not arrive in time
+    speed: float = 0.0                   # its preferred speed (m/s)
+
+    def progress(self) -> np.ndarray:
+        """Metres travelled along the track at each time (T,)."""
+        step = np.linalg.norm(np.diff(self.positions, axis=0), axis=1)
+        return np.concatenate([[0.0], np.cumsum(step)])
+
+
+def preferred_speeds(library: Optional[Library], agents: Sequence[Agent],
+                     action: str = "walk") -> np.ndarray:
+    """Each agent's preferred speed: its own, or its style's natural one (1.2 m/s without
+    a library)."""
+    out = np.empty(len(agents))
+    cache = {}
+    for i, a in enumerate(agents):
+        if a.speed is not None:
+            out[i] = a.speed
+        elif library is None:
+            out[i] = 1.2
+        else:
+            if a.style not in cache:
+                cache[a.style] = synthesis.speed_range(library, a.style, action)[1]
+            out[i] = cache[a.style]
+    return out
+
+
+class _Route:
+    """A route sampled densely for nearest-point tracking while planning."""
+
+    def __init__(self, points: np.ndarray, ds: float = 0.05):
+        poly = synthesis.Polyline(points)
+        self.length = poly.length
+        n = max(2, int(math.ceil(self.length / ds)) + 1)
+        self.s = np.linspace(0.0, self.length, n)
+        self.p = np.array([poly.point(float(v))[0] for v in self.s])
+        self.idx = 0
+
+    def aim(self, q: np.ndarray, lookahead: float) -> Tuple[np.ndarray, float]:
+        """(the point to head for, metres left to the goal) from position q: the route
+        point `lookahead` beyond q's nearest one (searched near the last, so a route that
+        crosses itself is walked in order); near the goal, the goal itself."""
+        lo, hi = max(0, self.idx - 10), min(len(self.s), self.idx + 80)
+        self.idx = lo + int(np.argmin(((self.p[lo:hi] - q) ** 2).sum(1)))
+        along = self.length - self.s[self.idx]
+        if along <= lookahead:
+            return self.p[-1], float(np.linalg.norm(self.p[-1] - q))
+        k = int(np.searchsorted(self.s, self.s[self.idx] + lookahead))
+        return self.p[min(k, len(self.s) - 1)], float(along)
+
+
+def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid: bool = True,
+               dt: float = PLAN_DT, max_time: Optional[float] = None, action: str = "walk",
+               time_horizon: float = TIME_HORIZON, neighbor_dist: float = NEIGHBOR_DIST,
+               max_neighbors: int = MAX_NEIGHBORS) -> List[Plan]:
+    """Plan every agent's ground track together (see the module doc). Without `avoid`
+    each agent simply follows its route. max_time: seconds to plan at most (default: long
+    enough for the slowest agent to walk its route three times)."""
+    from . import avoidance
+
+    if not agents:
+        return []
+    n = len(agents)
+    speeds = preferred_speeds(library, agents, action)
+    routes = [_Route(a.route) for a in agents]
+    radius = np.array([a.radius for a in agents], dtype=np.float32)
+    delay = np.array([a.delay for a in agents])
+    if max_time is None:
+        max_time = float(max(3.0 * r.length / v + d for r, v, d in zip(routes, speeds, delay)))
+    steps = int(math.ceil(max_time / dt))
+    pos = np.array([a.route[0] for a in agents], dtype=np.float64)
+    vel = np.zeros((n, 2))
+    arrived = np.full(n, np.nan)
+    track = [pos.copy()]
+    settle_steps = int(round(SETTLE_TIME / dt))
+    for k in range(steps):
+        t = k * dt
+        pref = np.zeros((n, 2))
+        moving = (t >= delay) & np.isnan(arrived)
+        for i in np.flatnonzero(moving):
+            target, left = routes[i].aim(pos[i], PLAN_LOOKAHEAD)
+            stalled = (k >= settle_steps and left <= SETTLE_RADIUS and
+                       np.linalg.norm(pos[i] - track[k - settle_steps][i]) < SETTLE_MOVE)
+            if left <= ARRIVE_RADIUS or stalled:
+                arrived[i] = t
+                continue
+            d = target - pos[i]
+            dist = float(np.linalg.norm(d))
+            if dist > 1e-9:
+                v = min(speeds[i], left / ARRIVE_TIME + 0.2)
+                pref[i] = d / dist * v
+        moving = (t >= delay) & np.isnan(arrived)
+        max_speed = np.where(moving, 1.15 * speeds, 0.0).astype(np.float32)
+        if avoid and n > 1:
+            vel = avoidance.orca_velocities(pos, vel, pref, radius, max_speed,
+                                            time_horizon=time_horizon,
+                                            neighbor_dist=neighbor_dist,
+                                            max_neighbors=max_neighbors, dt=dt)
+            vel = np.asarray(vel, dtype=np.float64)
+        else:
+            vel = pref
+        vel[~moving] = 0.0
+        pos = pos + vel * dt
+        track.append(pos.copy())
+        if not np.isnan(arrived).any() and t > delay.max():
+            break
+    track = np.stack(track, axis=1)                          # (n, T, 2)
+    times = np.arange(track.shape[1]) * dt
+    return [Plan(times=times, positions=track[i], speed=float(speeds[i]),
+                 arrival=None if np.isnan(arrived[i]) else float(arrived[i]))
+            for i in range(n)]
+
+
+#: a plan's track is smoothed over this long (s, sigma) before it is walked: the jostling
+#: of a disc among others is not a path a person walks
+TRACK_SIGMA = 0.3
+
+
+def _track_path(plan: Plan, spacing: float = 0.25) -> Tuple[np.ndarray, np.ndarray]:
+    """(the plan's track, smoothed, as a path of points about `spacing` apart (P, 2), the
+    time at which the plan passes each (P,))."""
+    from .pathfollow import _gauss
+    sigma = TRACK_SIGMA / max(float(plan.times[1] - plan.times[0]), 1e-6) if len(plan.times) > 1 else 0
+    smooth = _gauss(plan.positions, sigma)
+    smooth[0], smooth[-1] = plan.positions[0], plan.positions[-1]
+    plan = Plan(times=plan.times, positions=smooth, arrival=plan.arrival, speed=plan.speed)
+    prog = plan.progress()
+    if prog[-1] < 1e-6:
+        return plan.positions[[0, -1]], plan.times[[0, -1]]
+    marks = np.arange(0.0, prog[-1], spacing)
+    marks = np.append(marks, prog[-1])
+    # times at which the plan reaches each mark (progress is non-decreasing)
+    keep = np.concatenate([[True], np.diff(prog) > 1e-9])
+    t = np.interp(marks, prog[keep], plan.times[keep])
+    x = np.interp(marks, prog[keep], plan.positions[keep, 0])
+    z = np.interp(marks, prog[keep], plan.positions[keep, 1])
+    return np.stack([x, z], 1), t
+
+
+def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[Plan],
+                     seed: int = 0, action: str = "walk") -> List["synthesis.GeneratedMotion"]:
+    """Each agent walked along its planned track (see the module doc); motion k starts at
+    ``agents[k].delay`` plus its plan's own wait at the start."""
+    out = []
+    for k, (a, p) in enumerate(zip(agents, plans)):
+        path, t_at = _track_path(p)
+        if len(path) < 2 or np.linalg.norm(path[-1] - path[0]) < 1e-3:
+            path = np.stack([a.route[0], a.route[0] + 0.01 * (a.route[1] - a.route[0])])
+            t_at = np.array([0.0, 1.0])
+        marks = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        # the plan's speed at each metre of its track: where it slowed, the walk slows
+        dts = np.maximum(np.diff(t_at), 1e-6)
+        v_seg = np.diff(marks) / dts
+
+        def profile(walked, marks=marks, v_seg=v_seg, vmax=p.speed):
+            j = int(np.clip(np.searchsorted(marks, walked, side="right") - 1, 0, len(v_seg) - 1))
+            return float(np.clip(v_seg[j], 0.3 * vmax, 1.15 * vmax))
+
+        g = synthesis.generate_motion(library, style=a.style, seed=seed + 7919 * k, path=path,
+                                      action=action, speed=profile)
+        out.append(retime_to_plan(g, path, marks, t_at))
+    return out
+
+
+#: the retiming to a plan plays the walk at most RETIME_LIMIT times faster, and at most
+#: RETIME_SLOW times slower (where the plan waits for others to pass, the walk slows
+#: down this far rather than walk into them)
+RETIME_LIMIT = 1.3
+RETIME_SLOW = 2.5
+
+
+def retime_to_plan(motion, path: np.ndarray, marks: np.ndarray, t_at: np.ndarray,
+                   limit: float = RETIME_LIMIT, slow: float = RETIME_SLOW):
+    """The motion played so that its hips pass each point of the planned track when the
+    plan does (marks: metres along `path`, t_at: the plan's time there), its playback rate
+    kept within [1/slow, limit]; it stands at its last frame once done. Positions are
+    interpolated between frames (planted feet stay planted). Returns a new GeneratedMotion."""
+    import dataclasses
+
+    pos = np.asarray(motion.positions)
+    ft = motion.frame_time
+    F = pos.shape[0]
+    if F < 3 or len(marks) < 2:
+        return motion
+    poly = synthesis.Polyline(path)
+    _, sigma = poly.distance(pos[:, 0, [0, 2]].astype(np.float64))
+    sigma = np.maximum.accumulate(sigma) + np.arange(F) * 1e-9      # strictly increasing
+    src_t = np.arange(F) * ft
+    end_t = max(float(t_at[-1]), 0.0)
+    n_out = int(math.ceil(max(end_t, src_t[-1]) * slow / ft)) + 2
+    tau = np.empty(n_out)
+    tau[0] = 0.0
+    lo, hi = ft / slow, ft * limit
+    for k in range(1, n_out):
+        want_s = np.interp(k * ft, t_at, marks)             # where the plan is now
+        want_tau = np.interp(want_s, sigma, src_t)          # when the walk is there
+        tau[k] = min(tau[k - 1] + min(max(want_tau - tau[k - 1], lo), hi), src_t[-1])
+    # trailing frames where the walk has ended: it stands (drop all but one of them)
+    done = np.flatnonzero(tau >= src_t[-1] - 1e-9)
+    if done.size:
+        tau = tau[:done[0] + 1]
+    f = tau / ft
+    i0 = np.clip(np.floor(f).astype(int), 0, F - 1)
+    i1 = np.clip(i0 + 1, 0, F - 1)
+    u = (f - i0)[:, None, None].astype(np.float32)
+    new = (1 - u) * pos[i0] + u * pos[i1]
+    frame_of = lambda src: int(np.searchsorted(f, src))
+    prims = [(name, frame_of(st), max(2, frame_of(st + n - 1) - frame_of(st) + 1))
+             for name, st, n in motion.primitives]
+    return dataclasses.replace(motion, positions=new.astype(np.float32), primitives=prims)
+
+
+def closest_approach(motions: Sequence[Tuple[np.ndarray, float, float]]) -> Tuple[float, np.ndarray]:
+    """(the smallest ground distance (m) between any two agents' hips at the same time,
+    the per-frame minimum (F,)) of motions given as (positions (F, 21, 3), frame_time,
+    start time s); before its start an agent stands at its first frame, after its end at
+    its last."""
+    if len(motions) < 2:
+        return float("inf"), np.zeros(0)
+    ft = motions[0][1]
+    end = max(start + pos.shape[0] * ft for pos, _, start in motions)
+    frames = int(math.ceil(end / ft))
+    hips = np.empty((len(motions), frames, 2))
+    for i, (pos, f, start) in enumerate(motions):
+        t = np.arange(frames) * ft - start
+        j = np.clip(np.round(t / f).astype(int), 0, pos.shape[0] - 1)
+        hips[i] = pos[j][:, 0, [0, 2]]
+    best = np.full(frames, np.inf)
+    for i in range(len(motions) - 1):
+        d = np.linalg.norm(hips[i + 1:] - hips[i][None], axis=2).min(axis=0)
+        best = np.minimum(best, d)
+    return float(best.min()), best
+
+
+__all__ = ["Agent", "Plan", "plan_crowd", "synthesise_crowd", "closest_approach",
+           "preferred_speeds"]
