@@ -214,9 +214,10 @@ def _track_path(plan: Plan, spacing: float = 0.25) -> Tuple[np.ndarray, np.ndarr
 
 
 def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[Plan],
-                     seed: int = 0, action: str = "walk") -> List["synthesis.GeneratedMotion"]:
-    """Each agent walked along its planned track (see the module doc); motion k starts at
-    ``agents[k].delay`` plus its plan's own wait at the start."""
+                     seed: int = 0, action: str = "walk", ground=None
+                     ) -> List["synthesis.GeneratedMotion"]:
+    """Each agent walked along its planned track (see the module doc), on `ground` (a
+    terrain ``f(x, z) -> y``) when given; motion k starts at ``agents[k].delay``."""
     out = []
     for k, (a, p) in enumerate(zip(agents, plans)):
         path, t_at = _track_path(p)
@@ -233,7 +234,7 @@ def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[
             return float(np.clip(v_seg[j], 0.3 * vmax, 1.15 * vmax))
 
         g = synthesis.generate_motion(library, style=a.style, seed=seed + 7919 * k, path=path,
-                                      action=action, speed=profile)
+                                      action=action, speed=profile, ground=ground)
         out.append(retime_to_plan(g, path, marks, t_at))
     return out
 

@@ -92,7 +92,10 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
              time_offset: int = 0, variation: float = 0.0, lanes: int = 0, body: bool = True, bake: bool = True,
              remove_drivers: bool = False, action: str = "walk", frame_start: int = 1, name: str = "LS",
              collection: bpy.types.Collection | None = None, motion_source=None, skeleton=None,
-             progress=None) -> list[bpy.types.Object]:
+             progress=None, avoid: bool = False, radius: float = 0.35,
+             speed: tuple[float, float] | None = None,
+             ground: bpy.types.Object | str | None = None,
+             routes: Sequence | None = None) -> list[bpy.types.Object]:
     """Generate ``count`` characters and return their armature objects.
 
     library: a path to a library file or a loaded ``locostyle.library.Library``.
@@ -104,6 +107,13 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
     steps: walk steps per character (or ``duration`` in seconds when > 0).
     bake: bake to actions with LocoStyle's fast bake; ``remove_drivers`` then deletes
     the joint empties and constraints.
+    avoid: along a curve, plan the characters together so that none walks through another
+    (reciprocal avoidance, ``locostyle.agents``), ``radius`` metres of personal space each;
+    speed: (min, max) walking speeds in m/s, one drawn per character (within its style's
+    range: ``locostyle.synthesis.speed_range``); ground: a mesh object (or its name) the
+    characters walk on, their planted feet on its surface (along a curve); routes: curve
+    objects (or names): ``count`` characters walk each one, on its lanes, all of them
+    planned together with ``avoid`` (crossing streams, head-on corridors).
     motion_source/skeleton: instead of a library, a callable ``(style, seed, steps) ->
     (positions (F, 21, 3) metres Y up, frame_time)`` and the skeleton it uses; one that
     also takes ``path=`` ((N, 2) ground points x, z in the core's axes) walks along the
@@ -118,7 +128,11 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
             else library
         if isinstance(style, str):
             lib.check_style(style)
-        motion_source = crowd.library_source(lib, action)
+        ground_obj = bpy.data.objects.get(ground) if isinstance(ground, str) else ground
+        if isinstance(ground, str) and ground_obj is None:
+            raise ValueError(f"ground: no object named {ground!r}")
+        motion_source = crowd.library_source(
+            lib, action, ground=crowd.ground_function(ground_obj) if ground_obj is not None else None)
         skeleton = skeleton or lib.skeleton
     elif skeleton is None:
         from types import SimpleNamespace
@@ -136,6 +150,10 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
     settings = crowd.CrowdSettings(styles=styles, count=count, steps=steps, duration=duration, seed=seed,
                                    layout=layout, spacing=spacing, area=tuple(area), curve=curve_name,
                                    frame_start=frame_start, time_offset=time_offset, variation=variation, lanes=lanes,
-                                   body=body, bake=bake, remove_drivers=remove_drivers, name=name)
+                                   body=body, bake=bake, remove_drivers=remove_drivers, name=name,
+                                   avoid=avoid, radius=radius,
+                                   speed=tuple(speed) if speed is not None else None,
+                                   routes=[r.name if isinstance(r, bpy.types.Object) else str(r)
+                                           for r in (routes or [])])
     characters = crowd.build_crowd(skeleton, motion_source, settings, collection, progress)
     return [bpy.data.objects[c.armature] for c in characters]

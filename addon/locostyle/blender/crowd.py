@@ -48,16 +48,54 @@ def forget_libraries() -> None:
     _LIBRARIES.clear()
 
 
-def library_source(lib, action: str = "walk") -> MotionSource:
+def library_source(lib, action: str = "walk", ground=None) -> MotionSource:
     """Motions sampled from a trained library by the core's synthesis; with ``path`` the
-    synthesis walks along it (the number of steps then follows from its length)."""
+    synthesis walks along it (the number of steps then follows from its length); with
+    ``speed`` (m/s) at that pace; with ``ground`` (a core ``f(x, z) -> y``) on that terrain."""
     from .. import synthesis
 
-    def source(style: str, seed: int, steps: int, path: np.ndarray | None = None):
-        motion = synthesis.generate_motion(lib, style=style, steps=steps, seed=seed, action=action, path=path)
+    def source(style: str, seed: int, steps: int, path: np.ndarray | None = None,
+               speed: float | None = None):
+        motion = synthesis.generate_motion(lib, style=style, steps=steps, seed=seed, action=action,
+                                           path=path, speed=speed, ground=ground)
         return np.asarray(motion.positions, dtype=np.float32), float(motion.frame_time)
 
+    source.library = lib
+    source.action = action
+    source.ground = ground
     return source
+
+
+def ground_function(obj: bpy.types.Object, top: float = 1000.0):
+    """The terrain of a mesh object as a core ground function ``f(x, z) -> y`` (core axes,
+    metres): rays cast straight down onto the evaluated mesh; where a ray misses, the
+    height of the nearest hit so far (0 before any)."""
+    import mathutils
+
+    if obj is None or obj.type != 'MESH':
+        raise ValueError(f"ground must be a mesh object, got {getattr(obj, 'type', obj)!r}")
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = obj.evaluated_get(depsgraph)
+    inv = evaluated.matrix_world.inverted()
+    down_world = mathutils.Vector((0.0, 0.0, -1.0))
+    down = (inv.to_3x3() @ down_world).normalized()
+    mat = evaluated.matrix_world
+
+    def ground(x, z):
+        x = np.asarray(x, dtype=np.float64)
+        z = np.asarray(z, dtype=np.float64)
+        pts = arm.to_z_up(np.stack([x.ravel(), np.zeros(x.size), z.ravel()], axis=1))
+        out = np.empty(x.size)
+        last = 0.0
+        for k, (bx, by, _) in enumerate(pts):
+            origin = inv @ mathutils.Vector((bx, by, top))
+            hit, loc, _, _ = evaluated.ray_cast(origin, down)
+            if hit:
+                last = float((mat @ loc).z)
+            out[k] = last
+        return out.reshape(x.shape)
+
+    return ground
 
 
 def takes_path(source: MotionSource) -> bool:
@@ -309,6 +347,10 @@ class CrowdSettings:
     bake: bool = True
     remove_drivers: bool = False
     name: str = "LS"
+    avoid: bool = False              # along a curve: plan the characters together (ORCA)
+    radius: float = 0.35             # ... each one's personal space (m)
+    speed: tuple[float, float] | None = None   # walking speeds drawn from (min, max) m/s
+    routes: list[str] = field(default_factory=list)   # curve names: `count` characters on each
 
 
 def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collection=None,
@@ -324,14 +366,38 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
     curve = bpy.data.objects.get(settings.curve) if settings.curve else None
     # along a curve, a source that can follow a path walks each character along its lane
     paths = None
-    if settings.layout.upper() == "CURVE" and takes_path(source):
+    count = settings.count
+    if settings.routes:
+        # several routes: `count` characters walk each (on its lanes), all planned together
+        if not takes_path(source):
+            raise ValueError("routes need a motion source that can follow a path (a library)")
+        paths, ground_z = [], None
+        for route in settings.routes:
+            obj = bpy.data.objects.get(route)
+            if obj is None or obj.type != 'CURVE':
+                raise ValueError(f"route {route!r} is not a curve object")
+            part, z = curve_paths(settings.count, settings.spacing, obj, settings.lanes)
+            paths += part
+            ground_z = z if ground_z is None else ground_z
+        count = len(paths)
+        places = [((0.0, 0.0, ground_z), 0.0)] * count
+    elif settings.layout.upper() == "CURVE" and takes_path(source):
         if curve is None or curve.type != 'CURVE':
             raise ValueError("layout 'CURVE' needs a curve object (select one or pass curve=...)")
         paths, ground_z = curve_paths(settings.count, settings.spacing, curve, settings.lanes)
         places = [((0.0, 0.0, ground_z), 0.0)] * settings.count
     else:
         places = layout(settings.layout, settings.count, settings.spacing, settings.seed, settings.area, curve)
-    styles = pick_styles(settings.styles, settings.count, settings.seed)
+    styles = pick_styles(settings.styles, count, settings.seed)
+    speeds = [None] * count
+    if settings.speed is not None:
+        lo, hi = (float(v) for v in settings.speed)
+        if not (0 < lo <= hi):
+            raise ValueError(f"speed range must be 0 < min <= max m/s, got {settings.speed!r}")
+        speeds = list(np.random.default_rng(settings.seed + 104729).uniform(lo, hi, count))
+    planned = None
+    if paths is not None and settings.avoid:
+        planned = plan_along_paths(source, paths, styles, speeds, settings)
     rng = np.random.default_rng(settings.seed + 7919)
     steps = settings.steps
     characters, frame_time, last = [], None, settings.frame_start
@@ -341,21 +407,30 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
     direct_positions: dict[str, tuple[np.ndarray, int]] = {}
     for i, ((loc, heading), style) in enumerate(zip(places, styles)):
         if progress:
-            progress(f"generating {i + 1}/{settings.count}", i / max(settings.count, 1))
+            progress(f"generating {i + 1}/{count}", i / max(count, 1))
         if settings.duration > 0:  # about two steps per second, trimmed below
             steps = max(1, math.ceil(settings.duration / 0.5) + 1)
         start = settings.frame_start + (int(rng.integers(0, settings.time_offset + 1)) if settings.time_offset else 0)
         scale = 1.0 + float(rng.uniform(-settings.variation, settings.variation)) if settings.variation > 0 else 1.0
+        if planned is not None or getattr(source, "ground", None) is not None:
+            scale = 1.0   # planned tracks and terrain heights are in metres: no size variation
         if paths is not None:
             # the character's root sits on its path's start; it walks a path shrunk by
             # its own size variation about that point, which its scale maps back
             origin = paths[i][0]
-            positions, ft = source(style, settings.seed + i, steps, path=origin + (paths[i] - origin) / scale)
+            if planned is not None:   # planned together: the walk along its planned track
+                positions, ft = planned[i]
+            elif speeds[i] is not None:
+                positions, ft = source(style, settings.seed + i, steps,
+                                       path=origin + (paths[i] - origin) / scale, speed=speeds[i])
+            else:
+                positions, ft = source(style, settings.seed + i, steps, path=origin + (paths[i] - origin) / scale)
             positions = np.array(positions, dtype=np.float32)
             positions[..., 0] -= origin[0]
             positions[..., 2] -= origin[1]
             x, y, _ = arm.to_z_up(np.array([origin[0], 0.0, origin[1]]))
-            loc = (float(x), float(y), loc[2])
+            # on a terrain the heights are the terrain's own (absolute)
+            loc = (float(x), float(y), 0.0 if getattr(source, "ground", None) is not None else loc[2])
         else:
             positions, ft = source(style, settings.seed + i, steps)
         frame_time = frame_time or ft
@@ -407,6 +482,24 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
         bake_characters(characters, settings.frame_start, last, settings.remove_drivers, progress,
                         direct_positions)
     return characters
+
+
+def plan_along_paths(source: MotionSource, paths, styles, speeds, settings: CrowdSettings):
+    """Every character's walk along its lane, planned together so that none walks through
+    another (``locostyle.agents``: ORCA in C, then each walk synthesised along its planned
+    track and retimed to it). Needs a library source. Returns [(positions, frame_time)]."""
+    from .. import agents as ag
+
+    lib = getattr(source, "library", None)
+    if lib is None:
+        raise ValueError("avoidance needs a library (motion_source cannot be planned)")
+    crowd = [ag.Agent(route=np.asarray(p, dtype=np.float64), style=st, speed=sp,
+                      radius=float(settings.radius))
+             for p, st, sp in zip(paths, styles, speeds)]
+    plans = ag.plan_crowd(crowd, lib, action=source.action)
+    motions = ag.synthesise_crowd(lib, crowd, plans, seed=settings.seed, action=source.action,
+                                  ground=source.ground)
+    return [(np.asarray(g.positions, dtype=np.float32), float(g.frame_time)) for g in motions]
 
 
 def bake_characters(characters: Sequence[rig.Character], frame_start: int, frame_end: int,

@@ -1,0 +1,85 @@
+"""Crowds planned together (issue 13) in a real Blender: two streams walking head-on
+along two curves, with avoidance, on a sloped ground mesh."""
+import bpy
+import mathutils
+import numpy as np
+
+import blutil
+
+
+def _curve(name, pts):
+    data = bpy.data.curves.new(name, 'CURVE')
+    data.dimensions = '3D'
+    spline = data.splines.new('POLY')
+    spline.points.add(len(pts) - 1)
+    for p, co in zip(spline.points, pts):
+        p.co = (*co, 1.0)
+    obj = bpy.data.objects.new(name, data)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _hips_tracks(rigs):
+    """(characters, frames, 3) world hips positions of baked armatures (Z up); before its
+    first key and after its last a character stands where it is."""
+    scene = bpy.context.scene
+    first = min(int(r.animation_data.action.frame_range[0]) for r in rigs)
+    last = max(int(r.animation_data.action.frame_range[1]) for r in rigs)
+    out = np.empty((len(rigs), last - first + 1, 3))
+    for f in range(first, last + 1):
+        scene.frame_set(f)
+        for i, r in enumerate(rigs):
+            out[i, f - first] = tuple(r.matrix_world @ r.pose.bones["Hips"].head)
+    return out
+
+
+def _closest(hips):
+    flat = hips[:, :, :2]
+    d = np.linalg.norm(flat[:, None] - flat[None], axis=-1)
+    n = hips.shape[0]
+    d[np.arange(n), np.arange(n)] = np.inf
+    return float(d.min())
+
+
+def test_streams_planned_together_keep_apart_on_a_slope():
+    """Two characters walk north on one curve and two south on another, 0.6 m apart
+    sideways, head-on: planned together (avoid=True) their baked hips never come closer
+    than 0.45 m; unplanned they meet. On a ground plane tilted 5 degrees the hips ride at
+    hip height above it all the way (the walk follows the terrain)."""
+    path = blutil.train_tiny_library()
+    blutil.enable_addon()
+    import locostyle.blender as lsb
+
+    bpy.ops.mesh.primitive_plane_add(size=40.0, location=(0.0, 5.0, 0.0), rotation=(0.0873, 0.0, 0.0))
+    ground = bpy.context.active_object
+    north = _curve("north", [(0.3, 0.0, 0.0), (0.3, 10.0, 0.0)])
+    south = _curve("south", [(-0.3, 10.0, 0.0), (-0.3, 0.0, 0.0)])
+    rigs = lsb.generate(library=str(path), count=2, routes=[north, south], lanes=2, spacing=0.9,
+                        seed=3, body=False, bake=True, remove_drivers=True, avoid=True,
+                        ground=ground, name="planned")
+    assert len(rigs) == 4
+    hips = _hips_tracks(rigs)
+    closest = _closest(hips)
+    print("closest hips, planned:", closest)
+    assert closest >= 0.45
+    # every character gets (near) the end of its route
+    ends = [(0.3, 10.0), (0.3, 10.0), (-0.3, 0.0), (-0.3, 0.0)]
+    for i, e in enumerate(ends):
+        assert np.linalg.norm(hips[i, -1, :2] - np.array(e)) < 2.0, (i, hips[i, -1])
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    above = []
+    for i in range(len(rigs)):
+        for f in range(0, hips.shape[1], 10):
+            x, y, z = hips[i, f]
+            hit, loc, *_ = bpy.context.scene.ray_cast(depsgraph, mathutils.Vector((x, y, 100.0)),
+                                                      mathutils.Vector((0, 0, -1)))
+            assert hit
+            above.append(z - loc.z)
+    print("hips above the slope: %.3f-%.3f m" % (min(above), max(above)))
+    assert 0.6 < min(above) and max(above) < 1.2
+    # the same crowd without planning walks into each other
+    free = lsb.generate(library=str(path), count=2, routes=[north, south], lanes=2, spacing=0.9,
+                        seed=3, body=False, bake=True, remove_drivers=True, avoid=False,
+                        name="free")
+    print("closest hips, unplanned:", _closest(_hips_tracks(free)))
+    assert _closest(_hips_tracks(free)) < 0.45
