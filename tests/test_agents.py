@@ -68,3 +68,18 @@ def test_closest_approach_counts_standing_before_and_after():
     assert d == pytest.approx(0.4)
     d2, _ = ag.closest_approach([(a, 0.1, 0.0), (b, 0.1, 5.0)])   # b starts later, standing
     assert d2 == pytest.approx(0.4)
+
+
+def test_crowd_report_measures_the_final_motions(lib, tmp_path):  # noqa: F811
+    import json
+    agents = [ag.Agent(route=np.array([[0.4, 0.0], [0.4, 8.0]])),
+              ag.Agent(route=np.array([[-0.4, 8.0], [-0.4, 0.0]]))]
+    motions = ag.synthesise_crowd(lib, agents, ag.plan_crowd(agents, lib))
+    trips = [(g.positions, g.frame_time, 0.0) for g in motions]
+    rep = ag.crowd_report(agents, trips, tmp_path / "r.json", tmp_path / "r.png")
+    back = json.loads((tmp_path / "r.json").read_text())
+    assert back["agents"] == 2 and back["closest_m"] == pytest.approx(rep["closest_m"])
+    assert back["closest_m"] == pytest.approx(ag.closest_approach(trips)[0])
+    assert back["route_max_m"] < 0.3 and back["stop_from_goal_max_m"] < 0.5
+    assert 0.2 < back["feet"]["contact_frac"] < 0.8
+    assert (tmp_path / "r.png").stat().st_size > 5000

@@ -311,3 +311,65 @@ def closest_approach(motions: Sequence[Tuple[np.ndarray, float, float]]) -> Tupl
 
 __all__ = ["Agent", "Plan", "plan_crowd", "synthesise_crowd", "closest_approach",
            "preferred_speeds"]
+
+
+def crowd_report(agents: Sequence[Agent], motions: Sequence[Tuple[np.ndarray, float, float]],
+                 json_path=None, png_path=None) -> dict:
+    """What the artist gets, measured on the final motions (positions (F, 21, 3) metres Y
+    up, frame_time, start time s; e.g. read back from the baked armatures): the closest two
+    agents' hips over time, each agent's distance from its route (mean, max) and of its stop
+    from its goal, and the foot figures (``locostyle.evaluate``: the independent evaluator's
+    definitions). Written as JSON and, where matplotlib is present, a PNG (the tracks from
+    above, the closest distance over time)."""
+    import json
+    import os
+
+    from . import evaluate
+
+    closest, per_frame = closest_approach(motions)
+    rows = []
+    for a, (pos, ft, start) in zip(agents, motions):
+        poly = synthesis.Polyline(a.route)
+        track = np.asarray(pos)[:, 0, [0, 2]].astype(np.float64)
+        d, _ = poly.distance(track)
+        rows.append({"route_mean_m": float(d.mean()), "route_max_m": float(d.max()),
+                     "stop_from_goal_m": float(np.linalg.norm(track[-1] - a.route[-1])),
+                     "seconds": float(pos.shape[0] * ft), "start_s": float(start)})
+    feet = evaluate.physical_stats([(np.asarray(p, dtype=np.float64), ft) for p, ft, _ in motions])
+    report = {"agents": len(rows), "closest_m": closest,
+              "frames_closer_than_0.45_m": int((per_frame < 0.45).sum()),
+              "route_mean_m": float(np.mean([r["route_mean_m"] for r in rows])) if rows else 0.0,
+              "route_max_m": float(max((r["route_max_m"] for r in rows), default=0.0)),
+              "stop_from_goal_max_m": float(max((r["stop_from_goal_m"] for r in rows), default=0.0)),
+              "feet": {k: float(v) for k, v in feet.items()}, "per_agent": rows}
+    if json_path:
+        tmp = f"{json_path}.tmp"
+        with open(tmp, "w") as fh:
+            json.dump(report, fh, indent=1)
+        os.replace(tmp, json_path)
+    if png_path:
+        try:
+            import matplotlib
+            matplotlib.use("Agg")
+            import matplotlib.pyplot as plt
+        except ImportError:
+            report["png"] = "matplotlib is not installed: no PNG written"
+        else:
+            fig, (top, near) = plt.subplots(1, 2, figsize=(11, 4.5))
+            for a, (pos, _, _) in zip(agents, motions):
+                top.plot(a.route[:, 0], a.route[:, 1], color="0.8", lw=1)
+                top.plot(pos[:, 0, 0], pos[:, 0, 2], lw=1)
+            top.set_aspect("equal")
+            top.set_title("hips from above (grey: routes)")
+            top.set_xlabel("x (m)")
+            top.set_ylabel("z (m)")
+            ft = motions[0][1] if motions else 1.0
+            near.plot(np.arange(len(per_frame)) * ft, per_frame)
+            near.axhline(0.45, color="r", ls="--", lw=1)
+            near.set_title(f"closest two agents: {closest:.2f} m")
+            near.set_xlabel("time (s)")
+            near.set_ylabel("hips distance (m)")
+            fig.tight_layout()
+            fig.savefig(png_path, dpi=90)
+            plt.close(fig)
+    return report
