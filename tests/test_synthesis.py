@@ -241,3 +241,25 @@ def test_retimed_steps_keep_their_stride():
     np.testing.assert_allclose(h1, h0, atol=1e-6)
     slow, d3 = synthesis.retime_steps(clips, d, 0.1)  # ... and at most TEMPO slower
     np.testing.assert_allclose(d3, d * synthesis.TEMPO, rtol=1e-6)
+
+
+def test_style_changes_along_the_way(lib):
+    """neutral for the first 2 m, then old: the steps after the mark are old's (their
+    poses nearer old's own walk than neutral's), the change is blended (no pose jump
+    bigger than the walk's own frame-to-frame changes), and a bad mark is an error."""
+    g = synthesis.generate_motion(lib, "neutral", steps=12, seed=5, style_changes=[(2.0, "old")])
+    assert g.step_styles[0] == "neutral" and g.step_styles[-1] == "old"
+    k = g.step_styles.index("old")
+    assert 1 <= k < 11 and set(g.step_styles[k:]) == {"old"}
+    neutral = synthesis.generate_motion(lib, "neutral", steps=12, seed=5).features
+    old = synthesis.generate_motion(lib, "old", steps=12, seed=5).features
+    start = g.primitives[k + 1][1]            # a step after the cross-faded one
+    tail = g.features[start:, :63].mean(0)
+    assert np.linalg.norm(tail - old[:, :63].mean(0)) < np.linalg.norm(tail - neutral[:, :63].mean(0))
+    jumps = np.abs(np.diff(g.features[:, :63], axis=0)).max(1)
+    seam = g.primitives[k][1]
+    assert jumps[seam - 3:seam + 3].max() < 3.0 * np.percentile(jumps, 95)
+    with pytest.raises(ValueError, match="no style 'angry'"):
+        synthesis.generate_motion(lib, steps=6, style_changes=[(1.0, "angry")])
+    with pytest.raises(ValueError, match="distance"):
+        synthesis.generate_motion(lib, steps=6, style_changes=[(-1.0, "old")])

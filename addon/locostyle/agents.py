@@ -58,6 +58,7 @@ class Agent:
     speed: Optional[float] = None
     radius: float = AGENT_RADIUS
     delay: float = 0.0
+    style_changes: Sequence[Tuple[float, str]] = ()   # (metres along, style) marks
 
     def __post_init__(self):
         self.route = synthesis.path_polyline(self.route)
@@ -234,7 +235,8 @@ def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[
             return float(np.clip(v_seg[j], 0.3 * vmax, 1.15 * vmax))
 
         g = synthesis.generate_motion(library, style=a.style, seed=seed + 7919 * k, path=path,
-                                      action=action, speed=profile, ground=ground)
+                                      action=action, speed=profile, ground=ground,
+                                      style_changes=a.style_changes)
         out.append(retime_to_plan(g, path, marks, t_at))
     return out
 

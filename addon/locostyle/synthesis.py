@@ -79,6 +79,7 @@ class GeneratedMotion:
     sliding_after: float = float("nan")
     path_error: Optional[float] = None
     seconds: float = 0.0
+    step_styles: List[str] = field(default_factory=list)   # the style of each step
 
     @property
     def n_frames(self) -> int:
@@ -313,44 +314,103 @@ MAX_LENGTH_FIXES = 4
 END_SCALE = 0.04
 
 
-def _sample_walk(library: Library, walk: Sequence[str], style: str, rng: np.random.Generator,
+def _sample_walk(library: Library, walk: Sequence[str], style, rng: np.random.Generator,
                  seeds: np.ndarray, z: str, straight: bool, consistent: bool,
                  heading: float, speed: Optional[float] = None, action: str = "walk"
                  ) -> Tuple[List[np.ndarray], List[float]]:
-    """(clips, durations) of every step of `walk`: one batched sample call per primitive;
-    with posterior latents each step's training instance is chosen to keep the walk
-    straight ahead (``straight_indices``)."""
-    picks = None
+    """(clips, durations) of every step of `walk`: one batched sample call per primitive
+    (and style: `style` is one name or one per step); with posterior latents each step's
+    training instance is chosen to keep the walk straight ahead (``straight_indices``,
+    per run of steps in one style). Where the style changes, the first step of the new
+    style is cross-faded from the old style's decode of it (``STYLE_BLEND``)."""
+    styles = [style] * len(walk) if isinstance(style, str) else list(style)
     if callable(speed):   # a speed profile over the distance walked: one target per step
-        speed = step_speeds(library, walk, style, speed)
+        speed = step_speeds(library, walk, styles, speed)
+    picks = [None] * len(walk)
     if z != "prior" and straight:
-        picks = straight_indices(library, walk, rng, heading=heading, style=style,
-                                 speed=speed)
+        h = heading
+        for a, b in _runs(styles):
+            sp = None if speed is None else np.broadcast_to(np.asarray(speed, np.float64), (len(walk),))[a:b]
+            part = straight_indices(library, walk[a:b], rng, heading=h, style=styles[a], speed=sp)
+            picks[a:b] = part
+    changes = [i for i in range(1, len(walk)) if styles[i] != styles[i - 1]]
     order = {}
     for i, name in enumerate(walk):
-        order.setdefault(name, []).append(i)
+        order.setdefault((name, styles[i]), []).append(i)
+    for i in changes:   # the old style's decode of each first step in a new style
+        order.setdefault((walk[i], styles[i - 1], "blend"), []).append(i)
     clips = [None] * len(walk)
-    for k, (name, idx) in enumerate(sorted(order.items())):
-        sel = None if picks is None else np.array([picks[i] for i in idx])
-        batch, d = sample_steps(library, name, style, len(idx), int(seeds[k]), rng, z,
+    faded = {}
+    g = library.graph(action)
+    for k, (key, idx) in enumerate(sorted(order.items(), key=lambda kv: tuple(map(str, kv[0])))):
+        name, st = key[0], key[1]
+        sel = None if picks[idx[0]] is None else np.array([picks[i] for i in idx])
+        if len(key) == 3:   # picks belong to the new style's pool: draw the old one's own
+            sel = None
+        batch, d = sample_steps(library, name, st, len(idx), int(seeds[k % len(seeds)]), rng, z,
                                 indices=sel)
         if consistent:
             batch = consistent_velocities(batch, d, name)
-        g = library.graph(action)
         if speed is not None and name not in g.begin and name not in g.end:
             target = np.broadcast_to(np.asarray(speed, np.float64), (len(walk),))[idx]
             batch, d = retime_steps(batch, d, target)   # starts and stops keep their own
         for j, i in enumerate(idx):
-            clips[i] = (batch[j], float(d[j]))
+            if len(key) == 3:
+                faded[i] = (batch[j], float(d[j]))
+            else:
+                clips[i] = (batch[j], float(d[j]))
+    for i, (old, d_old) in faded.items():
+        new, d_new = clips[i]
+        T = new.shape[0]
+        w = np.array([_smoothstep(t / max(T - 1, 1)) for t in range(T)], dtype=np.float32)
+        clips[i] = ((1.0 - w)[:, None] * old + w[:, None] * new, 0.5 * (d_old + d_new))
     return [c for c, _ in clips], [d for _, d in clips]
 
 
-def step_speeds(library: Library, walk: Sequence[str], style: str, profile) -> np.ndarray:
+def _smoothstep(t: float) -> float:
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _runs(items: Sequence) -> List[Tuple[int, int]]:
+    """[start, end) of the runs of equal consecutive items."""
+    out, a = [], 0
+    for i in range(1, len(items) + 1):
+        if i == len(items) or items[i] != items[a]:
+            out.append((a, i))
+            a = i
+    return out
+
+
+def step_styles(library: Library, walk: Sequence[str], style: str,
+                changes: Sequence[Tuple[float, str]]) -> List[str]:
+    """The style of each step of `walk`: `style`, then each (metres walked, style) of
+    `changes` from the first step that starts past its mark (distance counted in the
+    styles' typical strides)."""
+    marks = sorted((float(m), str(st)) for m, st in changes)
+    for m, st in marks:
+        if not (math.isfinite(m) and m >= 0):
+            raise ValueError(f"style change at {m!r} m: expected a distance >= 0 metres")
+        library.check_style(st)
+    out, walked, cur = [], 0.0, style
+    for name in walk:
+        for m, st in marks:
+            if walked >= m:
+                cur = st
+        out.append(cur)
+        end, _ = instance_geometry(library, name, cur)
+        walked += float(np.median(np.linalg.norm(end, axis=1)))
+    return out
+
+
+def step_speeds(library: Library, walk: Sequence[str], style, profile) -> np.ndarray:
     """Target speed (m/s) of each step of `walk` from a speed profile ``profile(metres
-    walked so far)``, the distance counted in the style's typical strides."""
+    walked so far)``, the distance counted in the style's typical strides (`style`: one
+    name or one per step)."""
+    styles = [style] * len(walk) if isinstance(style, str) else list(style)
     out = np.empty(len(walk))
     walked = 0.0
     for i, name in enumerate(walk):
+        style = styles[i]
         v = float(profile(walked))
         if not (math.isfinite(v) and v > 0):
             raise ValueError(f"speed profile gave {v!r} m/s at {walked:.2f} m: expected a "
@@ -383,14 +443,27 @@ def retime_steps(clips: np.ndarray, durations: np.ndarray, speed,
 
 
 def _join(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: float,
-          blend: int, sigma: float) -> Tuple[np.ndarray, list]:
+          blend: int, sigma) -> Tuple[np.ndarray, list]:
     """Steps resampled to their durations, stitched (``stitching``) and smoothed by `sigma`
-    frames: (features (F, 66), spans (start, frames) of each step)."""
+    frames (one width, or one per step: each step gets its own, changing over the step
+    where it changes): (features (F, 66), spans (start, frames) of each step)."""
     resampled = [resample(c, _clip_frames(d, frame_time)) for c, d in zip(clips, durations)]
     feats, spans = stitch(resampled, blend=blend)
-    if sigma > 0:
-        feats = features.gaussian_smooth_numpy(feats, sigma).astype(np.float32)
-    return feats, spans
+    widths = [float(sigma)] * len(spans) if np.isscalar(sigma) else [float(v) for v in sigma]
+    smoothed = {w: (features.gaussian_smooth_numpy(feats, w).astype(np.float32) if w > 0 else feats)
+                for w in set(widths)}
+    if len(smoothed) == 1:
+        return smoothed[widths[0]], spans
+    weights = {w: np.zeros(feats.shape[0], np.float32) for w in smoothed}
+    for k, (start, n) in enumerate(spans):
+        w_new = widths[k]
+        w_old = widths[k - 1] if k > 0 else w_new
+        ramp = np.array([_smoothstep(t / max(n - 1, 1)) for t in range(n)], np.float32)
+        weights[w_new][start:start + n] = ramp if w_old != w_new else 1.0
+        if w_old != w_new:
+            weights[w_old][start:start + n] = 1.0 - ramp
+    out = sum(weights[w][:, None] * smoothed[w] for w in smoothed)
+    return out.astype(np.float32), spans
 
 
 def _path_miss(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: float,
@@ -531,14 +604,17 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                     clean: bool = True, blend: int = DEFAULT_BLEND, consistent: bool = False,
                     z: str = DEFAULT_Z, rigid: bool = True, straight: bool = True,
                     smooth: Optional[float] = None, path_mode: Optional[str] = None,
-                    speed=None, ground=None) -> GeneratedMotion:
+                    speed=None, ground=None, style_changes: Sequence[Tuple[float, str]] = ()
+                    ) -> GeneratedMotion:
     """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres;
     path_mode "steer" or "select" (``PATH_MODES``; None: "select" when `candidates` is
     given, else "steer"); speed: target walking speed (m/s), or a function of the metres
     walked giving it, met by the choice of steps (``speed_range``) and by playing each at
     most ``TEMPO`` times faster or slower; ground: a terrain ``ground(x, z) -> y`` (arrays,
     metres; ``terrain.HeightField``) the walk is put on, planted feet on its surface
-    (``terrain.place_on_ground``; with ``clean=True``)."""
+    (``terrain.place_on_ground``; with ``clean=True``); style_changes: (metres walked,
+    style) marks from which the walk changes style, cross-fading over the first step of
+    the new style."""
     t0 = time.perf_counter()
     library.check_style(style)
     graph = library.graph(action)
@@ -573,10 +649,24 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
 
     chosen: List[np.ndarray] = []
     durations: List[float] = []
-    sigma = library.smoothing.get(style, SMOOTH_SIGMA) if smooth is None else float(smooth)
+
+    def styles_of(w):   # one style, or one per step where the style changes along the way
+        return step_styles(library, w, style, style_changes) if style_changes else style
+
+    def sigma_of(w):
+        if smooth is not None:
+            return float(smooth)
+        st = styles_of(w)
+        if isinstance(st, str):
+            return library.smoothing.get(st, SMOOTH_SIGMA)
+        return [library.smoothing.get(x, SMOOTH_SIGMA) for x in st]
+
+    sigma = sigma_of(walk)
+    if style_changes and not (n_cand == 1 and (poly is None or steer)):
+        raise ValueError("style_changes work with the default path mode (steer), not 'select'")
     if n_cand == 1 and (poly is None or steer):
         state = rng.bit_generator.state
-        chosen, durations = _sample_walk(library, walk, style, rng, seeds, z, straight,
+        chosen, durations = _sample_walk(library, walk, styles_of(walk), rng, seeds, z, straight,
                                          consistent, float(start_heading), speed, action)
         if steer:
             # the walk's length onto the path's: add or drop steps before the end while
@@ -590,12 +680,13 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                 if longer is None:
                     break
                 rng.bit_generator.state = state   # the same draws, one pair more or less
-                c2, d2 = _sample_walk(library, longer, style, rng, seeds, z, straight,
-                                      consistent, float(start_heading), speed, action)
-                miss2 = _path_miss(c2, d2, ft, blend, sigma, poly, float(start_heading))
+                c2, d2 = _sample_walk(library, longer, styles_of(longer), rng, seeds, z,
+                                      straight, consistent, float(start_heading), speed, action)
+                miss2 = _path_miss(c2, d2, ft, blend, sigma_of(longer), poly,
+                                   float(start_heading))
                 if abs(miss2) >= abs(miss):
                     break
-                walk, chosen, durations, miss = longer, c2, d2, miss2
+                walk, chosen, durations, miss, sigma = longer, c2, d2, miss2, sigma_of(longer)
     else:
         pos, head = np.asarray(start_pos, dtype=np.float64), float(start_heading)
         s_done = 0.0
@@ -666,9 +757,11 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         if ground is not None:
             from .terrain import place_on_ground
             positions = place_on_ground(positions, ft, ground, bones, prims)
+    st = styles_of(walk) if (n_cand == 1 and (poly is None or steer)) else style
     out = GeneratedMotion(positions=positions, frame_time=ft, primitives=prims, style=style,
                           features=feats, durations=durations, sliding_before=before,
-                          sliding_after=after)
+                          sliding_after=after,
+                          step_styles=[st] * len(walk) if isinstance(st, str) else list(st))
     if poly is not None:
         out.path_error = path_error(positions, poly.p)
     out.seconds = time.perf_counter() - t0

@@ -83,3 +83,24 @@ def test_streams_planned_together_keep_apart_on_a_slope():
                         name="free")
     print("closest hips, unplanned:", _closest(_hips_tracks(free)))
     assert _closest(_hips_tracks(free)) < 0.45
+
+
+def test_style_changes_along_a_curve():
+    """Characters walk neutral for 3 m of a curve, then proud (the tiny library's style):
+    the root's custom property keeps the first style; the baked motion changes (its last
+    metres differ from an all-neutral walk of the same seed)."""
+    path = blutil.train_tiny_library()
+    blutil.enable_addon()
+    import locostyle.blender as lsb
+
+    street = _curve("street", [(0.0, 0.0, 0.0), (0.0, 9.0, 0.0)])
+    a = lsb.generate(library=str(path), count=1, layout="CURVE", curve=street, seed=2, body=False,
+                     bake=True, remove_drivers=True, style_changes=[(3.0, "proud")], name="change")
+    b = lsb.generate(library=str(path), count=1, layout="CURVE", curve=street, seed=2, body=False,
+                     bake=True, remove_drivers=True, name="plain")
+    ha, hb = _hips_tracks(a), _hips_tracks(b)
+    n = min(ha.shape[1], hb.shape[1])
+    early = np.abs(ha[0, :20] - hb[0, :20]).max()
+    late = np.abs(ha[0, n - 60:n] - hb[0, n - 60:n]).max()
+    print("difference early %.3f, late %.3f m" % (early, late))
+    assert late > 0.05

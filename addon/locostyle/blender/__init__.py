@@ -95,7 +95,8 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
              progress=None, avoid: bool = False, radius: float = 0.35,
              speed: tuple[float, float] | None = None,
              ground: bpy.types.Object | str | None = None,
-             routes: Sequence | None = None) -> list[bpy.types.Object]:
+             routes: Sequence | None = None,
+             style_changes: Sequence = ()) -> list[bpy.types.Object]:
     """Generate ``count`` characters and return their armature objects.
 
     library: a path to a library file or a loaded ``locostyle.library.Library``.
@@ -113,7 +114,9 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
     range: ``locostyle.synthesis.speed_range``); ground: a mesh object (or its name) the
     characters walk on, their planted feet on its surface (along a curve); routes: curve
     objects (or names): ``count`` characters walk each one, on its lanes, all of them
-    planned together with ``avoid`` (crossing streams, head-on corridors).
+    planned together with ``avoid`` (crossing streams, head-on corridors); style_changes:
+    ``[(metres, style), ...]``: along a curve every character changes to that style once it
+    has walked so far (for example neutral, then tired after 20 m), blended over a step.
     motion_source/skeleton: instead of a library, a callable ``(style, seed, steps) ->
     (positions (F, 21, 3) metres Y up, frame_time)`` and the skeleton it uses; one that
     also takes ``path=`` ((N, 2) ground points x, z in the core's axes) walks along the
@@ -154,6 +157,7 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
                                    avoid=avoid, radius=radius,
                                    speed=tuple(speed) if speed is not None else None,
                                    routes=[r.name if isinstance(r, bpy.types.Object) else str(r)
-                                           for r in (routes or [])])
+                                           for r in (routes or [])],
+                                   style_changes=[(float(m), str(st)) for m, st in style_changes])
     characters = crowd.build_crowd(skeleton, motion_source, settings, collection, progress)
     return [bpy.data.objects[c.armature] for c in characters]

@@ -55,9 +55,10 @@ def library_source(lib, action: str = "walk", ground=None) -> MotionSource:
     from .. import synthesis
 
     def source(style: str, seed: int, steps: int, path: np.ndarray | None = None,
-               speed: float | None = None):
+               speed: float | None = None, style_changes=()):
         motion = synthesis.generate_motion(lib, style=style, steps=steps, seed=seed, action=action,
-                                           path=path, speed=speed, ground=ground)
+                                           path=path, speed=speed, ground=ground,
+                                           style_changes=style_changes)
         return np.asarray(motion.positions, dtype=np.float32), float(motion.frame_time)
 
     source.library = lib
@@ -351,6 +352,7 @@ class CrowdSettings:
     radius: float = 0.35             # ... each one's personal space (m)
     speed: tuple[float, float] | None = None   # walking speeds drawn from (min, max) m/s
     routes: list[str] = field(default_factory=list)   # curve names: `count` characters on each
+    style_changes: list[tuple[float, str]] = field(default_factory=list)  # (metres, style) marks
 
 
 def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collection=None,
@@ -420,9 +422,10 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
             origin = paths[i][0]
             if planned is not None:   # planned together: the walk along its planned track
                 positions, ft = planned[i]
-            elif speeds[i] is not None:
+            elif speeds[i] is not None or settings.style_changes:
                 positions, ft = source(style, settings.seed + i, steps,
-                                       path=origin + (paths[i] - origin) / scale, speed=speeds[i])
+                                       path=origin + (paths[i] - origin) / scale, speed=speeds[i],
+                                       style_changes=list(settings.style_changes))
             else:
                 positions, ft = source(style, settings.seed + i, steps, path=origin + (paths[i] - origin) / scale)
             positions = np.array(positions, dtype=np.float32)
@@ -494,7 +497,7 @@ def plan_along_paths(source: MotionSource, paths, styles, speeds, settings: Crow
     if lib is None:
         raise ValueError("avoidance needs a library (motion_source cannot be planned)")
     crowd = [ag.Agent(route=np.asarray(p, dtype=np.float64), style=st, speed=sp,
-                      radius=float(settings.radius))
+                      radius=float(settings.radius), style_changes=list(settings.style_changes))
              for p, st, sp in zip(paths, styles, speeds)]
     plans = ag.plan_crowd(crowd, lib, action=source.action)
     motions = ag.synthesise_crowd(lib, crowd, plans, seed=settings.seed, action=source.action,
