@@ -109,12 +109,13 @@ def scale_scene(n: int, seed: int = 0, size: float = 60.0):
 def judge(lib, agents, motions, plans) -> dict:
     """The closest approach, arrivals and timing of synthesised motions."""
     trip = [(g.positions, g.frame_time, a.delay) for a, g in zip(agents, motions)]
-    closest, _ = ag.closest_approach(trip)
+    closest, per_frame = ag.closest_approach(trip)
     stop = np.array([np.linalg.norm(g.positions[-1, 0, [0, 2]] - a.route[-1])
                      for a, g in zip(agents, motions)])
     free = np.array([synthesis.Polyline(a.route).length / p.speed for a, p in zip(agents, plans)])
     took = np.array([g.n_frames * g.frame_time for g in motions])
-    return {"agents": len(agents), "closest_m": closest, "stop_from_goal_max_m": float(stop.max()),
+    return {"agents": len(agents), "closest_m": closest,
+            "share_of_frames_closer_than_0.45_m": float((per_frame < 0.45).mean()), "stop_from_goal_max_m": float(stop.max()),
             "stop_from_goal_mean_m": float(stop.mean()), "time_ratio_max": float((took / free).max()),
             "time_ratio_mean": float((took / free).mean())}
 

@@ -252,7 +252,8 @@ def retime_to_plan(motion, path: np.ndarray, marks: np.ndarray, t_at: np.ndarray
                    limit: float = RETIME_LIMIT, slow: float = RETIME_SLOW):
     """The motion played so that its hips pass each point of the planned track when the
     plan does (marks: metres along `path`, t_at: the plan's time there), its playback rate
-    kept within [1/slow, limit]; it stands at its last frame once done. Positions are
+    kept within [1/slow, limit] (and pausing where both its feet are planted); it stands
+    at its last frame once done. Positions are
     interpolated between frames (planted feet stay planted). Returns a new GeneratedMotion."""
     import dataclasses
 
@@ -270,10 +271,15 @@ def retime_to_plan(motion, path: np.ndarray, marks: np.ndarray, t_at: np.ndarray
     tau = np.empty(n_out)
     tau[0] = 0.0
     lo, hi = ft / slow, ft * limit
+    # where both feet are planted the walk may also pause (a person waiting for another
+    # to pass stands on both feet); elsewhere it only slows down
+    from . import footclean
+    both = footclean.planted_mask(pos, ft, motion.primitives).all(axis=1)
     for k in range(1, n_out):
         want_s = np.interp(k * ft, t_at, marks)             # where the plan is now
         want_tau = np.interp(want_s, sigma, src_t)          # when the walk is there
-        tau[k] = min(tau[k - 1] + min(max(want_tau - tau[k - 1], lo), hi), src_t[-1])
+        floor = 0.0 if both[min(int(round(tau[k - 1] / ft)), F - 1)] else lo
+        tau[k] = min(tau[k - 1] + min(max(want_tau - tau[k - 1], floor), hi), src_t[-1])
     # trailing frames where the walk has ended: it stands (drop all but one of them)
     done = np.flatnonzero(tau >= src_t[-1] - 1e-9)
     if done.size:
