@@ -246,6 +246,8 @@ def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[
 #: down this far rather than walk into them)
 RETIME_LIMIT = 1.3
 RETIME_SLOW = 2.5
+#: ... and pauses (on both feet) only where it would otherwise be this far ahead (s)
+PAUSE_AHEAD = 0.15
 
 
 def retime_to_plan(motion, path: np.ndarray, marks: np.ndarray, t_at: np.ndarray,
@@ -278,7 +280,8 @@ def retime_to_plan(motion, path: np.ndarray, marks: np.ndarray, t_at: np.ndarray
     for k in range(1, n_out):
         want_s = np.interp(k * ft, t_at, marks)             # where the plan is now
         want_tau = np.interp(want_s, sigma, src_t)          # when the walk is there
-        floor = 0.0 if both[min(int(round(tau[k - 1] / ft)), F - 1)] else lo
+        ahead = (tau[k - 1] + lo) - want_tau      # seconds the walk would be ahead of the plan
+        floor = 0.0 if (ahead > PAUSE_AHEAD and both[min(int(round(tau[k - 1] / ft)), F - 1)]) else lo
         tau[k] = min(tau[k - 1] + min(max(want_tau - tau[k - 1], floor), hi), src_t[-1])
     # trailing frames where the walk has ended: it stands (drop all but one of them)
     done = np.flatnonzero(tau >= src_t[-1] - 1e-9)
