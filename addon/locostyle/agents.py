@@ -188,9 +188,11 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
             for i in range(n)]
 
 
-#: a plan's track is smoothed over this long (s, sigma) before it is walked: the jostling
-#: of a disc among others is not a path a person walks
-TRACK_SIGMA = 0.3
+#: a plan's track is smoothed over this long (s, sigma) before it is walked (the jostling
+#: of a disc among others is not a path a person walks) ...
+TRACK_SIGMA = 0.15
+#: ... and followed tightly: the walk aims this far ahead on it (m; artists' paths: 0.7)
+TRACK_LOOKAHEAD = 0.4
 
 
 def _track_path(plan: Plan, spacing: float = 0.25) -> Tuple[np.ndarray, np.ndarray]:
@@ -236,7 +238,8 @@ def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[
 
         g = synthesis.generate_motion(library, style=a.style, seed=seed + 7919 * k, path=path,
                                       action=action, speed=profile, ground=ground,
-                                      style_changes=a.style_changes)
+                                      style_changes=a.style_changes,
+                                      path_lookahead=TRACK_LOOKAHEAD)
         out.append(retime_to_plan(g, path, marks, t_at))
     return out
 

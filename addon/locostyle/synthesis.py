@@ -467,11 +467,12 @@ def _join(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: f
 
 
 def _path_miss(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: float,
-               blend: int, sigma: float, poly: "Polyline", heading: float) -> float:
+               blend: int, sigma, poly: "Polyline", heading: float,
+               lookahead: Optional[float] = None) -> float:
     """Metres the joined walk, steered onto `poly`, stops short of the path's end (negative:
     past it)."""
     feats, h0 = follow_path(_join(clips, durations, frame_time, blend, sigma)[0], frame_time,
-                            poly, heading)
+                            poly, heading, lookahead)
     return path_end_miss(feats, frame_time, poly, h0)
 
 
@@ -604,8 +605,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                     clean: bool = True, blend: int = DEFAULT_BLEND, consistent: bool = False,
                     z: str = DEFAULT_Z, rigid: bool = True, straight: bool = True,
                     smooth: Optional[float] = None, path_mode: Optional[str] = None,
-                    speed=None, ground=None, style_changes: Sequence[Tuple[float, str]] = ()
-                    ) -> GeneratedMotion:
+                    speed=None, ground=None, style_changes: Sequence[Tuple[float, str]] = (),
+                    path_lookahead: Optional[float] = None) -> GeneratedMotion:
     """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres;
     path_mode "steer" or "select" (``PATH_MODES``; None: "select" when `candidates` is
     given, else "steer"); speed: target walking speed (m/s), or a function of the metres
@@ -614,7 +615,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     metres; ``terrain.HeightField``) the walk is put on, planted feet on its surface
     (``terrain.place_on_ground``; with ``clean=True``); style_changes: (metres walked,
     style) marks from which the walk changes style, cross-fading over the first step of
-    the new style."""
+    the new style; path_lookahead: metres ahead on the path the walk aims at
+    (``pathfollow.LOOKAHEAD``; smaller follows tighter, for planned crowd tracks)."""
     t0 = time.perf_counter()
     library.check_style(style)
     graph = library.graph(action)
@@ -671,7 +673,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         if steer:
             # the walk's length onto the path's: add or drop steps before the end while
             # that brings the sampled walk's distance nearer (the same draws otherwise)
-            miss = _path_miss(chosen, durations, ft, blend, sigma, poly, float(start_heading))
+            miss = _path_miss(chosen, durations, ft, blend, sigma, poly, float(start_heading),
+                              path_lookahead)
             for _ in range(MAX_LENGTH_FIXES):
                 change = int(round(miss / max(steady_stride, 0.05)))
                 if change == 0:
@@ -683,7 +686,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                 c2, d2 = _sample_walk(library, longer, styles_of(longer), rng, seeds, z,
                                       straight, consistent, float(start_heading), speed, action)
                 miss2 = _path_miss(c2, d2, ft, blend, sigma_of(longer), poly,
-                                   float(start_heading))
+                                   float(start_heading), path_lookahead)
                 if abs(miss2) >= abs(miss):
                     break
                 walk, chosen, durations, miss, sigma = longer, c2, d2, miss2, sigma_of(longer)
@@ -726,7 +729,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     feats_unsteered = feats
     if steer:
         h_in = float(start_heading)
-        feats, start_heading = follow_path(feats, ft, poly, h_in)
+        feats, start_heading = follow_path(feats, ft, poly, h_in, path_lookahead)
         # the last fraction of a step: every stride a little longer or shorter (at most
         # END_SCALE), so that the walk stops at the path's end
         miss = path_end_miss(feats, ft, poly, start_heading)
@@ -735,7 +738,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
             scale = float(np.clip((travel + miss) / travel, 1.0 - END_SCALE, 1.0 + END_SCALE))
             raw = feats_unsteered.copy()
             raw[:, [features.VELOCITY_X, features.VELOCITY_Z]] *= scale
-            feats, start_heading = follow_path(raw, ft, poly, h_in)
+            feats, start_heading = follow_path(raw, ft, poly, h_in, path_lookahead)
     elif poly is None and STEER_STRAIGHT and feats.shape[0] > 2:
         ahead = np.array([math.sin(start_heading), math.cos(start_heading)])
         line = Polyline(np.stack([start_pos, start_pos + ahead * (travel_distance(feats, ft) + 5.0)]))

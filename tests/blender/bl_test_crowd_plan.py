@@ -104,3 +104,34 @@ def test_style_changes_along_a_curve():
     late = np.abs(ha[0, n - 60:n] - hb[0, n - 60:n]).max()
     print("difference early %.3f, late %.3f m" % (early, late))
     assert late > 0.05
+
+
+def test_batch_plans_a_crossing_and_writes_the_report():
+    """The batch line with --routes, --avoid, --speed and --report: the .blend and a crowd
+    report beside it, whose closest distance is measured on the baked characters."""
+    import json
+
+    from locostyle.blender import batch
+
+    folder = blutil.temp_dir()
+    lib = blutil.train_tiny_library(folder)
+    _curve("north", [(0.3, 0.0, 0.0), (0.3, 9.0, 0.0)])
+    _curve("south", [(-0.3, 9.0, 0.0), (-0.3, 0.0, 0.0)])
+    scene_file = folder / "streets.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene_file))
+    out = folder / "crowd.blend"
+    assert batch.main(["blender", "--", "--library", str(lib), "--scene-file", str(scene_file),
+                       "--routes", "north,south", "--count", "2", "--lanes", "2", "--spacing", "0.9",
+                       "--avoid", "--speed", "0.9-1.1", "--report", "--no-body",
+                       "--out", str(out)]) == 0
+    rep = json.loads((folder / "crowd.report.json").read_text())
+    assert rep["agents"] == 4 and rep["closest_m"] >= 0.45, rep["closest_m"]
+    assert rep["route_max_m"] < 0.6
+    assert (folder / "crowd.report.png").stat().st_size > 5000
+    for bad in (["--speed", "1.2-0.8"], ["--style-change", "x:old"]):
+        try:
+            batch.main(["blender", "--", "--library", str(lib), "--out", str(out), *bad])
+        except SystemExit as exc:
+            assert exc.code != 0
+        else:
+            raise AssertionError(f"batch accepted {bad}")

@@ -24,6 +24,7 @@ import time
 from typing import Sequence
 
 import bpy
+import numpy as np
 
 from . import compat
 
@@ -58,6 +59,30 @@ def parse_frames(text: str) -> tuple[int, int]:
     return start, end
 
 
+def parse_speed(text: str) -> tuple[float, float]:
+    """'MIN-MAX' walking speeds in m/s (or one speed 'V')."""
+    a, _, b = text.partition("-")
+    try:
+        lo, hi = float(a), float(b or a)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--speed expects MIN-MAX in m/s, got '{text}'") from None
+    if not (0 < lo <= hi):
+        raise argparse.ArgumentTypeError(f"--speed: expected 0 < MIN <= MAX m/s, got '{text}'")
+    return lo, hi
+
+
+def parse_style_change(text: str) -> tuple[float, str]:
+    """'METRES:STYLE': from that far along its walk a character changes style."""
+    m, _, style = text.partition(":")
+    try:
+        metres = float(m)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--style-change expects METRES:STYLE, got '{text}'") from None
+    if not style or metres < 0:
+        raise argparse.ArgumentTypeError(f"--style-change expects METRES:STYLE with METRES >= 0, got '{text}'")
+    return metres, style
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="locostyle batch", description="Build (and render) a LocoStyle crowd")
     p.add_argument("--library", required=True, help="style library file")
@@ -85,6 +110,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=parse_frames, default=None, help="A-B: the frames to render")
     p.add_argument("--samples", type=int, default=16, help="Cycles samples")
     p.add_argument("--resolution", type=int, nargs=2, default=(640, 360))
+    p.add_argument("--routes", default=None, metavar="CURVE,CURVE",
+                   help="curve objects (in --scene-file): --count characters walk each, on --lanes")
+    p.add_argument("--avoid", action="store_true",
+                   help="plan the characters together so that none walks through another")
+    p.add_argument("--radius", type=float, default=0.35, help="personal space with --avoid (m)")
+    p.add_argument("--speed", type=parse_speed, default=None, metavar="MIN-MAX",
+                   help="walking speeds (m/s), one drawn per character")
+    p.add_argument("--ground", default=None, metavar="OBJECT",
+                   help="a mesh (in --scene-file) the characters walk on, feet on its surface")
+    p.add_argument("--style-change", type=parse_style_change, action="append", default=[],
+                   metavar="METRES:STYLE", help="from this far along, walk in STYLE (repeatable)")
+    p.add_argument("--report", action="store_true",
+                   help="write a crowd report beside the .blend (OUT.report.json and .png): the "
+                        "closest two characters over time, route errors, foot figures")
     return p
 
 
@@ -191,7 +230,9 @@ def _generate(lsb, library, args, progress):
                         steps=args.steps, duration=args.duration, spacing=args.spacing, area=tuple(args.area),
                         curve=args.curve, lanes=args.lanes, time_offset=args.time_offset, variation=args.variation,
                         body=not args.no_body, bake=True, remove_drivers=not args.keep_rig,
-                        action=args.action, progress=progress)
+                        action=args.action, progress=progress, avoid=args.avoid, radius=args.radius,
+                        speed=args.speed, ground=args.ground, style_changes=args.style_change,
+                        routes=[r for r in args.routes.split(",") if r] if args.routes else None)
 
 
 def _finish(rigs, library, args, t0) -> int:
@@ -205,11 +246,52 @@ def _finish(rigs, library, args, t0) -> int:
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
     bpy.ops.wm.save_as_mainfile(filepath=out)
     log(f"saved {out}")
+    if args.report:
+        rep = write_crowd_report(rigs, os.path.splitext(out)[0] + ".report")
+        log(f"crowd report: closest two characters {rep['closest_m']:.2f} m, route error max "
+            f"{rep['route_max_m']:.2f} m -> {os.path.splitext(out)[0]}.report.json/.png")
     if args.render:
         start, end = args.frames or (scene.frame_start, scene.frame_end)
         render_frames(args.render, start, end)
     log(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def baked_positions(rig) -> tuple[np.ndarray, float, float]:
+    """(world joint positions (F, 21, 3) in the core's axes, metres Y up, frame time,
+    start time) of a baked character, read back from its armature frame by frame."""
+    from .. import skeleton as sk
+    from . import armature as arm
+
+    scene = bpy.context.scene
+    first, last = (int(v) for v in rig.animation_data.action.frame_range)
+    names = list(sk.CANONICAL_JOINTS)
+    out = np.empty((last - first + 1, len(names), 3))
+    for f in range(first, last + 1):
+        scene.frame_set(f)
+        mw = rig.matrix_world
+        for j, n in enumerate(names):
+            out[f - first, j] = tuple(mw @ rig.pose.bones[n].head)
+    fps = scene.render.fps / scene.render.fps_base
+    return arm.to_y_up(out), 1.0 / fps, (first - scene.frame_start) / fps
+
+
+def write_crowd_report(rigs, stem: str) -> dict:
+    """The crowd report (``locostyle.agents.crowd_report``) of baked characters, measured
+    on what the .blend holds, against each character's route (kept on its root object;
+    without one, the line from its first to its last position)."""
+    from .. import agents as ag
+
+    motions = [baked_positions(r) for r in rigs]
+    agents = []
+    for r, m in zip(rigs, motions):
+        holder = r.parent if r.parent is not None and "locostyle_route" in r.parent else r
+        if "locostyle_route" in holder:
+            route = np.asarray(holder["locostyle_route"], dtype=np.float64).reshape(-1, 2)
+        else:
+            route = np.stack([m[0][0, 0, [0, 2]], m[0][-1, 0, [0, 2]] + 1e-3])
+        agents.append(ag.Agent(route=route))
+    return ag.crowd_report(agents, motions, stem + ".json", stem + ".png")
 
 
 class LOCOSTYLE_OT_batch(bpy.types.Operator):

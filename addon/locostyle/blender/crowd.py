@@ -463,6 +463,8 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
             direct_positions[character.armature] = (arm.to_z_up(positions), start)
         root = bpy.data.objects[character.root]
         root["locostyle_style"] = style
+        if paths is not None:   # the route it walks (core axes, metres), for reports
+            root["locostyle_route"] = [float(v) for v in np.asarray(paths[i]).ravel()]
         if settings.variation > 0:
             root.scale = (scale,) * 3
         characters.append(character)
