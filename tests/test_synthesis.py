@@ -187,3 +187,79 @@ def test_evaluation_measures_on_known_inputs(lib):
     assert evaluate.bone_length_std_cm(loose.positions) > evaluate.bone_length_std_cm(rigid)
     still = np.repeat(g.positions[:1], 30, axis=0)
     assert evaluate.foot_sliding_cm_s(still, g.frame_time) == 0.0
+
+
+def test_path_walks_steer_by_default(lib):
+    """The default path mode samples typical steps and steers them: the root ends near the
+    path's end, and more path means more steps."""
+    short = np.array([[0.0, 0.0], [0.0, 3.0], [1.0, 6.0]])
+    long_ = np.array([[0.0, 0.0], [0.0, 6.0], [2.0, 12.0]])
+    for seed in range(3):
+        g = synthesis.generate_motion(lib, seed=seed, path=short)
+        track = g.positions[:, 0, [0, 2]]
+        d, _ = synthesis.Polyline(short).distance(track)
+        assert d.mean() < 0.3
+        assert np.linalg.norm(track[-1] - short[-1]) < 0.8
+        assert g.path_error < 0.5
+        g2 = synthesis.generate_motion(lib, seed=seed, path=long_)
+        assert len(g2.primitives) > len(g.primitives)
+    with pytest.raises(ValueError, match="path_mode"):
+        synthesis.generate_motion(lib, seed=0, path=short, path_mode="teleport")
+
+
+def walk_speed(g):
+    """Mean speed (m/s) over the steady steps (starts and stops keep their own pace)."""
+    steady = [(s, n) for name, s, n in g.primitives if "begin" not in name and "end" not in name]
+    a, b = steady[0][0], steady[-1][0] + steady[-1][1] - 1
+    tr = g.positions[:, 0, [0, 2]]
+    return float(np.linalg.norm(tr[b] - tr[a]) / ((b - a) * g.frame_time))
+
+
+def test_target_speed_is_met_within_the_style_range(lib):
+    slow, natural, fast = synthesis.speed_range(lib, "neutral")
+    assert 0 < slow < natural < fast
+    free = np.mean([walk_speed(synthesis.generate_motion(lib, steps=10, seed=s)) for s in range(3)])
+    for target in (0.88 * free, 1.12 * free):
+        got = np.mean([walk_speed(synthesis.generate_motion(lib, steps=10, seed=s, speed=target))
+                       for s in range(3)])
+        assert abs(got - target) < 0.05 * target, (target, got, free)
+    with pytest.raises(ValueError, match="speed"):
+        synthesis.generate_motion(lib, steps=4, speed=-1.0)
+
+
+def test_retimed_steps_keep_their_stride():
+    clips = np.zeros((2, 30, 66), np.float32)
+    clips[:, :, 64] = 1.0                       # 1 m/s forward
+    clips[:, :, 65] = 0.2
+    d = np.array([0.5, 0.6])
+    fast, d2 = synthesis.retime_steps(clips, d, 1.1)
+    np.testing.assert_allclose(d2, d / 1.1, rtol=2e-3)      # (speed from the chord of the turn)
+    np.testing.assert_allclose(fast[:, :, 64], 1.1, rtol=2e-3)
+    _, e0, h0 = stitching.integrate_root(clips, d, (0.0, 0.0), 0.0)
+    _, e1, h1 = stitching.integrate_root(fast, d2, (0.0, 0.0), 0.0)
+    np.testing.assert_allclose(e1, e0, atol=1e-5)     # the same stride and turn ...
+    np.testing.assert_allclose(h1, h0, atol=1e-6)
+    slow, d3 = synthesis.retime_steps(clips, d, 0.1)  # ... and at most TEMPO slower
+    np.testing.assert_allclose(d3, d * synthesis.TEMPO, rtol=1e-6)
+
+
+def test_style_changes_along_the_way(lib):
+    """neutral for the first 2 m, then old: the steps after the mark are old's (their
+    poses nearer old's own walk than neutral's), the change is blended (no pose jump
+    bigger than the walk's own frame-to-frame changes), and a bad mark is an error."""
+    g = synthesis.generate_motion(lib, "neutral", steps=12, seed=5, style_changes=[(2.0, "old")])
+    assert g.step_styles[0] == "neutral" and g.step_styles[-1] == "old"
+    k = g.step_styles.index("old")
+    assert 1 <= k < 11 and set(g.step_styles[k:]) == {"old"}
+    neutral = synthesis.generate_motion(lib, "neutral", steps=12, seed=5).features
+    old = synthesis.generate_motion(lib, "old", steps=12, seed=5).features
+    start = g.primitives[k + 1][1]            # a step after the cross-faded one
+    tail = g.features[start:, :63].mean(0)
+    assert np.linalg.norm(tail - old[:, :63].mean(0)) < np.linalg.norm(tail - neutral[:, :63].mean(0))
+    jumps = np.abs(np.diff(g.features[:, :63], axis=0)).max(1)
+    seam = g.primitives[k][1]
+    assert jumps[seam - 3:seam + 3].max() < 3.0 * np.percentile(jumps, 95)
+    with pytest.raises(ValueError, match="no style 'angry'"):
+        synthesis.generate_motion(lib, steps=6, style_changes=[(1.0, "angry")])
+    with pytest.raises(ValueError, match="distance"):
+        synthesis.generate_motion(lib, steps=6, style_changes=[(-1.0, "old")])

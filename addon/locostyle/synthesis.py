@@ -17,15 +17,20 @@
    step's duration (shifted by the style's timing); without a path, of 16 training steps
    drawn the one that keeps the walk straight ahead is used (``straight_indices``), and all
    steps of one primitive are decoded in one batched call;
-3. along a path, each step draws ``candidates`` samples (default 300, one batched call)
-   and keeps the one whose root ends closest to where the walk should be on the path
-   (the path point a proportional share of the remaining length ahead), facing along it;
-   optionally (``consistent=True``) each clip's root velocities are scaled so that over its
+3. along a path (``path_mode="steer"``, the default) the steps are drawn as for a straight
+   walk, the walk is made as long as the path (steps added or dropped before the end) and,
+   once stitched, its heading is bent onto the path (``pathfollow.follow_path``: only the
+   root's turning rate changes, so strides, speeds and poses stay the samples' own);
+   ``path_mode="select"`` (or giving ``candidates``) instead draws ``candidates`` samples
+   per step (default 300, one batched call) and keeps the one whose root ends closest to
+   where the walk should be on the path, facing along it (measured off the manifold:
+   docs/quality.md); optionally (``consistent=True``) each clip's root velocities are scaled so that over its
    sampled duration the root travels as far as the stance foot moves back in the body
    frame (``consistent_velocities``);
 4. each clip is resampled from the window length to its duration and stitched in feature
    space (``stitching``: pose and velocity jumps spread over 10 frames on both sides),
-   smoothed by the style's calibrated width (``Library.smoothing``), integrated into world
+   smoothed by the style's calibrated width (``Library.smoothing``) (then steered onto the
+   path, step 3), integrated into world
    positions (``features_to_positions``) from the path start (or the origin facing +Z);
 5. the positions are put on the skeleton's bone lengths (rotations fitted, FK: what the
    BVH export and the bake hold) and the feet cleaned (``footclean``): contacts pinned on
@@ -45,10 +50,16 @@ from . import features
 from . import skeleton as sk
 from .footclean import clean_feet
 from .library import NEUTRAL, Library
+from .pathfollow import follow_path, root_track, travel_distance
 from .stitching import DEFAULT_BLEND, integrate_root, stitch
 from .windows import resample
 
 DEFAULT_CANDIDATES = 300
+#: how a walk follows a path: "steer" samples typical steps as for a straight walk and
+#: bends the root's heading onto the path (``pathfollow``); "select" keeps, per step, the
+#: one of ``candidates`` samples whose root lands nearest the path (docs/quality.md)
+PATH_MODES = ("steer", "select")
+DEFAULT_PATH_MODE = "steer"
 #: Gaussian smoothing (frames) of the stitched 66-number frames: the decoder's small
 #: errors, squeezed from the window length back to a step's real duration, become
 #: high-frequency jitter that real capture does not have
@@ -68,6 +79,7 @@ class GeneratedMotion:
     sliding_after: float = float("nan")
     path_error: Optional[float] = None
     seconds: float = 0.0
+    step_styles: List[str] = field(default_factory=list)   # the style of each step
 
     @property
     def n_frames(self) -> int:
@@ -211,6 +223,7 @@ def consistent_velocities(clips: np.ndarray, durations: np.ndarray, primitive: s
 #: as the one that keeps the walk closest to a straight line ahead (turning steps learned
 #: from turning capture otherwise add up to a random meander)
 STRAIGHT_CANDIDATES = 16
+STEER_STRAIGHT = True
 #: ... and the step's own turning (radians) counts this much in that choice
 STRAIGHT_TURN_WEIGHT = 2.0
 
@@ -233,17 +246,50 @@ def instance_geometry(library: Library, primitive: str, style: str = NEUTRAL
     return library.derived(("geometry", primitive, style), make)
 
 
+def instance_speeds(library: Library, primitive: str, style: str = NEUTRAL) -> np.ndarray:
+    """Ground speed (m/s) of each step of the primitive's latent pool: its displacement
+    (``instance_geometry``) over its duration."""
+    def make():
+        end, _ = instance_geometry(library, primitive, style)
+        d = library.pool_durations(primitive, style)
+        if d is None or len(d) != len(end):
+            d = np.full(len(end), math.exp(library.duration_model(primitive, style).mean))
+        return np.linalg.norm(end, axis=1) / np.maximum(d, 1e-3)
+    return library.derived(("speeds", primitive, style), make)
+
+
+def speed_range(library: Library, style: str = NEUTRAL, action: str = "walk"
+                ) -> Tuple[float, float, float]:
+    """(slow, natural, fast) walking speeds (m/s) of a style: the 10th percentile of its
+    steady steps' speeds played ``TEMPO`` times slower, the median, and the 90th played
+    ``TEMPO`` times faster: about the range a target speed (``generate_motion(speed=)``)
+    is met in."""
+    g = library.graph(action)
+    names = [n for n in library.primitive_names(action) if n not in g.begin and n not in g.end]
+    v = np.concatenate([instance_speeds(library, n, style) for n in names or
+                        library.primitive_names(action)])
+    lo, mid, hi = np.percentile(v, [10, 50, 90])
+    return float(lo / TEMPO), float(mid), float(hi * TEMPO)
+
+
+#: with a target speed, a step's relative speed error counts this much in its choice
+SPEED_WEIGHT = 3.0
+
+
 def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Generator,
-                     k: Optional[int] = None, heading: float = 0.0, style: str = NEUTRAL
-                     ) -> List[int]:
+                     k: Optional[int] = None, heading: float = 0.0, style: str = NEUTRAL,
+                     speed: Optional[float] = None) -> List[int]:
     """Per step of `walk`, the training instance (of k drawn) whose root motion keeps the
     walk nearest the straight line ahead (lateral offset in metres + heading error in
-    radians), planned step by step from the instances' own displacements."""
+    radians), planned step by step from the instances' own displacements; with `speed`
+    (m/s, one for all steps or one per step), also nearest that speed (``SPEED_WEIGHT`` x
+    the relative error)."""
     k = STRAIGHT_CANDIDATES if k is None else int(k)
+    speeds = None if speed is None else np.broadcast_to(np.asarray(speed, np.float64), (len(walk),))
     pos, head = np.zeros(2), float(heading)
     ahead = np.array([math.sin(heading), math.cos(heading)])
     out = []
-    for name in walk:
+    for i, name in enumerate(walk):
         end, dh = instance_geometry(library, name, style)
         cand = rng.integers(0, len(dh), size=int(k))
         c, s_ = math.cos(head), math.sin(head)
@@ -252,10 +298,194 @@ def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Gener
         nh = head + dh[cand]
         lateral = np.abs(new[:, 0] * ahead[1] - new[:, 1] * ahead[0])
         cost = lateral + np.abs(_wrap(nh - heading)) + STRAIGHT_TURN_WEIGHT * np.abs(dh[cand])
+        if speeds is not None:
+            v = instance_speeds(library, name, style)[cand]
+            cost = cost + SPEED_WEIGHT * np.abs(v - speeds[i]) / max(speeds[i], 0.1)
         j = int(np.argmin(cost))
         out.append(int(cand[j]))
         pos, head = new[j], float(nh[j])
     return out
+
+
+#: along a path (steer mode), the walk's length is corrected at most this many times ...
+MAX_LENGTH_FIXES = 4
+#: ... and then its strides scaled by at most this share to stop at the path's end (the
+#: foot clean-up takes up the difference: 3 % of a 0.7 m stride is 2 cm)
+END_SCALE = 0.04
+
+
+def _sample_walk(library: Library, walk: Sequence[str], style, rng: np.random.Generator,
+                 seeds: np.ndarray, z: str, straight: bool, consistent: bool,
+                 heading: float, speed: Optional[float] = None, action: str = "walk"
+                 ) -> Tuple[List[np.ndarray], List[float]]:
+    """(clips, durations) of every step of `walk`: one batched sample call per primitive
+    (and style: `style` is one name or one per step); with posterior latents each step's
+    training instance is chosen to keep the walk straight ahead (``straight_indices``,
+    per run of steps in one style). Where the style changes, the first step of the new
+    style is cross-faded from the old style's decode of it (``STYLE_BLEND``)."""
+    styles = [style] * len(walk) if isinstance(style, str) else list(style)
+    if callable(speed):   # a speed profile over the distance walked: one target per step
+        speed = step_speeds(library, walk, styles, speed)
+    picks = [None] * len(walk)
+    if z != "prior" and straight:
+        h = heading
+        for a, b in _runs(styles):
+            sp = None if speed is None else np.broadcast_to(np.asarray(speed, np.float64), (len(walk),))[a:b]
+            part = straight_indices(library, walk[a:b], rng, heading=h, style=styles[a], speed=sp)
+            picks[a:b] = part
+    changes = [i for i in range(1, len(walk)) if styles[i] != styles[i - 1]]
+    order = {}
+    for i, name in enumerate(walk):
+        order.setdefault((name, styles[i]), []).append(i)
+    for i in changes:   # the old style's decode of each first step in a new style
+        order.setdefault((walk[i], styles[i - 1], "blend"), []).append(i)
+    clips = [None] * len(walk)
+    faded = {}
+    g = library.graph(action)
+    for k, (key, idx) in enumerate(sorted(order.items(), key=lambda kv: tuple(map(str, kv[0])))):
+        name, st = key[0], key[1]
+        sel = None if picks[idx[0]] is None else np.array([picks[i] for i in idx])
+        if len(key) == 3:   # picks belong to the new style's pool: draw the old one's own
+            sel = None
+        batch, d = sample_steps(library, name, st, len(idx), int(seeds[k % len(seeds)]), rng, z,
+                                indices=sel)
+        if consistent:
+            batch = consistent_velocities(batch, d, name)
+        if speed is not None and name not in g.begin and name not in g.end:
+            target = np.broadcast_to(np.asarray(speed, np.float64), (len(walk),))[idx]
+            batch, d = retime_steps(batch, d, target)   # starts and stops keep their own
+        for j, i in enumerate(idx):
+            if len(key) == 3:
+                faded[i] = (batch[j], float(d[j]))
+            else:
+                clips[i] = (batch[j], float(d[j]))
+    for i, (old, d_old) in faded.items():
+        new, d_new = clips[i]
+        T = new.shape[0]
+        w = np.array([_smoothstep(t / max(T - 1, 1)) for t in range(T)], dtype=np.float32)
+        clips[i] = ((1.0 - w)[:, None] * old + w[:, None] * new, 0.5 * (d_old + d_new))
+    return [c for c, _ in clips], [d for _, d in clips]
+
+
+def _smoothstep(t: float) -> float:
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _runs(items: Sequence) -> List[Tuple[int, int]]:
+    """[start, end) of the runs of equal consecutive items."""
+    out, a = [], 0
+    for i in range(1, len(items) + 1):
+        if i == len(items) or items[i] != items[a]:
+            out.append((a, i))
+            a = i
+    return out
+
+
+def step_styles(library: Library, walk: Sequence[str], style: str,
+                changes: Sequence[Tuple[float, str]]) -> List[str]:
+    """The style of each step of `walk`: `style`, then each (metres walked, style) of
+    `changes` from the first step that starts past its mark (distance counted in the
+    styles' typical strides)."""
+    marks = sorted((float(m), str(st)) for m, st in changes)
+    for m, st in marks:
+        if not (math.isfinite(m) and m >= 0):
+            raise ValueError(f"style change at {m!r} m: expected a distance >= 0 metres")
+        library.check_style(st)
+    out, walked, cur = [], 0.0, style
+    for name in walk:
+        for m, st in marks:
+            if walked >= m:
+                cur = st
+        out.append(cur)
+        end, _ = instance_geometry(library, name, cur)
+        walked += float(np.median(np.linalg.norm(end, axis=1)))
+    return out
+
+
+def step_speeds(library: Library, walk: Sequence[str], style, profile) -> np.ndarray:
+    """Target speed (m/s) of each step of `walk` from a speed profile ``profile(metres
+    walked so far)``, the distance counted in the style's typical strides (`style`: one
+    name or one per step)."""
+    styles = [style] * len(walk) if isinstance(style, str) else list(style)
+    out = np.empty(len(walk))
+    walked = 0.0
+    for i, name in enumerate(walk):
+        style = styles[i]
+        v = float(profile(walked))
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"speed profile gave {v!r} m/s at {walked:.2f} m: expected a "
+                             "positive number")
+        out[i] = v
+        end, _ = instance_geometry(library, name, style)
+        walked += float(np.median(np.linalg.norm(end, axis=1)))
+    return out
+
+
+#: a step may be played at most this much faster (and 1/TEMPO slower) to meet a target
+#: speed: its cadence changes, its stride and its planted feet stay as they are
+TEMPO = 1.2
+
+
+def retime_steps(clips: np.ndarray, durations: np.ndarray, speed,
+                 tempo: float = TEMPO) -> Tuple[np.ndarray, np.ndarray]:
+    """Steps (K, T, 66) played faster or slower (each by at most `tempo`) towards `speed`
+    m/s: durations divided and the root's velocities (ground and turning) multiplied by
+    the same rate, so the stride and the planted feet are kept."""
+    c = np.array(clips, dtype=np.float32, copy=True)
+    d = np.asarray(durations, dtype=np.float64)
+    _, end, turn = integrate_root(c, d, (0.0, 0.0), 0.0)
+    # forward progress (the step's sideways sway does not count), over its duration
+    ahead = end[:, 0] * np.sin(0.5 * turn) + end[:, 1] * np.cos(0.5 * turn)
+    v = np.maximum(ahead, 0.0) / np.maximum(d, 1e-3)
+    rate = np.clip(np.asarray(speed, np.float64) / np.maximum(v, 1e-3), 1.0 / tempo, tempo)
+    c[:, :, 63:66] *= rate[:, None, None].astype(np.float32)
+    return c, d / rate
+
+
+def _join(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: float,
+          blend: int, sigma) -> Tuple[np.ndarray, list]:
+    """Steps resampled to their durations, stitched (``stitching``) and smoothed by `sigma`
+    frames (one width, or one per step: each step gets its own, changing over the step
+    where it changes): (features (F, 66), spans (start, frames) of each step)."""
+    resampled = [resample(c, _clip_frames(d, frame_time)) for c, d in zip(clips, durations)]
+    feats, spans = stitch(resampled, blend=blend)
+    widths = [float(sigma)] * len(spans) if np.isscalar(sigma) else [float(v) for v in sigma]
+    smoothed = {w: (features.gaussian_smooth_numpy(feats, w).astype(np.float32) if w > 0 else feats)
+                for w in set(widths)}
+    if len(smoothed) == 1:
+        return smoothed[widths[0]], spans
+    weights = {w: np.zeros(feats.shape[0], np.float32) for w in smoothed}
+    for k, (start, n) in enumerate(spans):
+        w_new = widths[k]
+        w_old = widths[k - 1] if k > 0 else w_new
+        ramp = np.array([_smoothstep(t / max(n - 1, 1)) for t in range(n)], np.float32)
+        weights[w_new][start:start + n] = ramp if w_old != w_new else 1.0
+        if w_old != w_new:
+            weights[w_old][start:start + n] = 1.0 - ramp
+    out = sum(weights[w][:, None] * smoothed[w] for w in smoothed)
+    return out.astype(np.float32), spans
+
+
+def _path_miss(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: float,
+               blend: int, sigma, poly: "Polyline", heading: float,
+               lookahead: Optional[float] = None) -> float:
+    """Metres the joined walk, steered onto `poly`, stops short of the path's end (negative:
+    past it)."""
+    feats, h0 = follow_path(_join(clips, durations, frame_time, blend, sigma)[0], frame_time,
+                            poly, heading, lookahead)
+    return path_end_miss(feats, frame_time, poly, h0)
+
+
+def path_end_miss(features: np.ndarray, frame_time: float, poly: "Polyline",
+                  heading: float) -> float:
+    """Metres from where the walk of `features` (integrated from the path's start and
+    `heading`) stops to the path's end, measured along the path; negative past the end."""
+    pos, _, _ = root_track(features, frame_time, poly.p[0], heading)
+    _, s = poly.distance(pos[-1:])
+    if s[0] < poly.length - 1e-6:
+        return float(poly.length - s[0])
+    end, tangent = poly.point(poly.length)
+    return -float((pos[-1] - end) @ np.array([math.sin(tangent), math.cos(tangent)]))
 
 
 def _clip_frames(duration: float, frame_time: float) -> int:
@@ -374,8 +604,19 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                     path=None, action: str = "walk", candidates: Optional[int] = None,
                     clean: bool = True, blend: int = DEFAULT_BLEND, consistent: bool = False,
                     z: str = DEFAULT_Z, rigid: bool = True, straight: bool = True,
-                    smooth: Optional[float] = None) -> GeneratedMotion:
-    """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres."""
+                    smooth: Optional[float] = None, path_mode: Optional[str] = None,
+                    speed=None, ground=None, style_changes: Sequence[Tuple[float, str]] = (),
+                    path_lookahead: Optional[float] = None) -> GeneratedMotion:
+    """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres;
+    path_mode "steer" or "select" (``PATH_MODES``; None: "select" when `candidates` is
+    given, else "steer"); speed: target walking speed (m/s), or a function of the metres
+    walked giving it, met by the choice of steps (``speed_range``) and by playing each at
+    most ``TEMPO`` times faster or slower; ground: a terrain ``ground(x, z) -> y`` (arrays,
+    metres; ``terrain.HeightField``) the walk is put on, planted feet on its surface
+    (``terrain.place_on_ground``; with ``clean=True``); style_changes: (metres walked,
+    style) marks from which the walk changes style, cross-fading over the first step of
+    the new style; path_lookahead: metres ahead on the path the walk aims at
+    (``pathfollow.LOOKAHEAD``; smaller follows tighter, for planned crowd tracks)."""
     t0 = time.perf_counter()
     library.check_style(style)
     graph = library.graph(action)
@@ -394,33 +635,61 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         n_cand = 1 if candidates is None else int(candidates)
     if n_cand < 1:
         raise ValueError(f"candidates must be >= 1, got {n_cand}")
+    if speed is not None and not callable(speed) and \
+            not (math.isfinite(float(speed)) and float(speed) > 0):
+        raise ValueError(f"speed must be a positive number of m/s (or a function of the "
+                         f"metres walked), got {speed!r}")
+    if path_mode is None:
+        path_mode = "select" if candidates is not None else DEFAULT_PATH_MODE
+    if path_mode not in PATH_MODES:
+        raise ValueError(f"path_mode must be one of {PATH_MODES}, got {path_mode!r}")
+    steer = poly is not None and path_mode == "steer"
+    if steer:
+        n_cand = 1
     walk = graph.walk(int(steps), rng, exact=False)
     seeds = rng.integers(0, 2**62, size=len(walk) + 1)
 
     chosen: List[np.ndarray] = []
     durations: List[float] = []
-    if poly is None and n_cand == 1:
-        # one batched sample call per primitive; with posterior latents each step's
-        # training instance is chosen to keep the walk straight ahead
-        picks = None
-        if z != "prior" and straight:
-            picks = straight_indices(library, walk, rng, heading=float(start_heading),
-                                     style=style)
-        order = {}
-        for i, name in enumerate(walk):
-            order.setdefault(name, []).append(i)
-        clips = [None] * len(walk)
-        for k, (name, idx) in enumerate(sorted(order.items())):
-            sel = None if picks is None else np.array([picks[i] for i in idx])
-            batch, d = sample_steps(library, name, style, len(idx), int(seeds[k]), rng, z,
-                                    indices=sel)
-            if consistent:
-                batch = consistent_velocities(batch, d, name)
-            for j, i in enumerate(idx):
-                clips[i] = (batch[j], float(d[j]))
-        for c, d in clips:
-            chosen.append(c)
-            durations.append(d)
+
+    def styles_of(w):   # one style, or one per step where the style changes along the way
+        return step_styles(library, w, style, style_changes) if style_changes else style
+
+    def sigma_of(w):
+        if smooth is not None:
+            return float(smooth)
+        st = styles_of(w)
+        if isinstance(st, str):
+            return library.smoothing.get(st, SMOOTH_SIGMA)
+        return [library.smoothing.get(x, SMOOTH_SIGMA) for x in st]
+
+    sigma = sigma_of(walk)
+    if style_changes and not (n_cand == 1 and (poly is None or steer)):
+        raise ValueError("style_changes work with the default path mode (steer), not 'select'")
+    if n_cand == 1 and (poly is None or steer):
+        state = rng.bit_generator.state
+        chosen, durations = _sample_walk(library, walk, styles_of(walk), rng, seeds, z, straight,
+                                         consistent, float(start_heading), speed, action)
+        if steer:
+            # the walk's length onto the path's: add or drop steps before the end while
+            # that brings the sampled walk's distance nearer (the same draws otherwise)
+            miss = _path_miss(chosen, durations, ft, blend, sigma, poly, float(start_heading),
+                              path_lookahead)
+            for _ in range(MAX_LENGTH_FIXES):
+                change = int(round(miss / max(steady_stride, 0.05)))
+                if change == 0:
+                    break
+                longer = graph.resized(walk, len(walk) + change)
+                if longer is None:
+                    break
+                rng.bit_generator.state = state   # the same draws, one pair more or less
+                c2, d2 = _sample_walk(library, longer, styles_of(longer), rng, seeds, z,
+                                      straight, consistent, float(start_heading), speed, action)
+                miss2 = _path_miss(c2, d2, ft, blend, sigma_of(longer), poly,
+                                   float(start_heading), path_lookahead)
+                if abs(miss2) >= abs(miss):
+                    break
+                walk, chosen, durations, miss, sigma = longer, c2, d2, miss2, sigma_of(longer)
     else:
         pos, head = np.asarray(start_pos, dtype=np.float64), float(start_heading)
         s_done = 0.0
@@ -456,11 +725,24 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                 s_done = float(poly.distance(pos[None])[1][0])
             i += 1
 
-    resampled = [resample(c, _clip_frames(d, ft)) for c, d in zip(chosen, durations)]
-    feats, spans = stitch(resampled, blend=blend)
-    sigma = library.smoothing.get(style, SMOOTH_SIGMA) if smooth is None else float(smooth)
-    if sigma > 0:
-        feats = features.gaussian_smooth_numpy(feats, sigma).astype(np.float32)
+    feats, spans = _join(chosen, durations, ft, blend, sigma)
+    feats_unsteered = feats
+    if steer:
+        h_in = float(start_heading)
+        feats, start_heading = follow_path(feats, ft, poly, h_in, path_lookahead)
+        # the last fraction of a step: every stride a little longer or shorter (at most
+        # END_SCALE), so that the walk stops at the path's end
+        miss = path_end_miss(feats, ft, poly, start_heading)
+        travel = travel_distance(feats, ft)
+        if travel > 0.5 and abs(miss) > 0.02:
+            scale = float(np.clip((travel + miss) / travel, 1.0 - END_SCALE, 1.0 + END_SCALE))
+            raw = feats_unsteered.copy()
+            raw[:, [features.VELOCITY_X, features.VELOCITY_Z]] *= scale
+            feats, start_heading = follow_path(raw, ft, poly, h_in, path_lookahead)
+    elif poly is None and STEER_STRAIGHT and feats.shape[0] > 2:
+        ahead = np.array([math.sin(start_heading), math.cos(start_heading)])
+        line = Polyline(np.stack([start_pos, start_pos + ahead * (travel_distance(feats, ft) + 5.0)]))
+        feats, start_heading = follow_path(feats, ft, line, float(start_heading))
     positions = features.features_to_positions(feats, ft, start_position=tuple(start_pos),
                                                start_heading=float(start_heading))
     before = after = float("nan")
@@ -475,9 +757,14 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     if clean and positions.shape[0] > 3:
         positions, stats = clean_feet(positions, ft, bone_lengths=bones, primitives=prims)
         before, after = stats["sliding_before"], stats["sliding_after"]
+        if ground is not None:
+            from .terrain import place_on_ground
+            positions = place_on_ground(positions, ft, ground, bones, prims)
+    st = styles_of(walk) if (n_cand == 1 and (poly is None or steer)) else style
     out = GeneratedMotion(positions=positions, frame_time=ft, primitives=prims, style=style,
                           features=feats, durations=durations, sliding_before=before,
-                          sliding_after=after)
+                          sliding_after=after,
+                          step_styles=[st] * len(walk) if isinstance(st, str) else list(st))
     if poly is not None:
         out.path_error = path_error(positions, poly.p)
     out.seconds = time.perf_counter() - t0
