@@ -135,3 +135,37 @@ def test_batch_plans_a_crossing_and_writes_the_report():
             assert exc.code != 0
         else:
             raise AssertionError(f"batch accepted {bad}")
+
+
+def test_crowd_panel_generates_planned_streams():
+    """The Crowd panel's operator with 'Selected curves as routes', avoidance and a speed
+    range: characters on both selected curves, kept apart; a bad range is refused with a
+    message, nothing generated."""
+    path = blutil.train_tiny_library()
+    blutil.enable_addon()
+    s = bpy.context.scene.locostyle
+    s.library_path = str(path)
+    bpy.ops.locostyle.library_open(filepath=str(path))
+    north = _curve("north", [(0.3, 0.0, 0.0), (0.3, 9.0, 0.0)])
+    south = _curve("south", [(-0.3, 9.0, 0.0), (-0.3, 0.0, 0.0)])
+    north.select_set(True)
+    south.select_set(True)
+    item = s.mix.add()
+    item.style, item.weight = "neutral", 1.0
+    s.count, s.lanes, s.spacing, s.body = 2, 2, 0.9, False
+    s.use_routes, s.avoid, s.use_speed, s.speed_min, s.speed_max = True, True, True, 1.3, 0.9
+    before = len(bpy.data.objects)
+    try:                                           # min above max: refused, with the reason
+        bpy.ops.locostyle.generate(crowd_mix=True)
+    except RuntimeError as exc:
+        assert "speed range" in str(exc), exc
+    else:
+        raise AssertionError("a speed range with min > max was accepted")
+    assert len(bpy.data.objects) == before
+    s.speed_min, s.speed_max = 0.9, 1.1
+    assert bpy.ops.locostyle.generate(crowd_mix=True) == {'FINISHED'}
+    rigs = [o for o in bpy.data.objects if o.type == 'ARMATURE']
+    assert len(rigs) == 4
+    hips = _hips_tracks(rigs)
+    print("closest hips from the panel:", _closest(hips))
+    assert _closest(hips) >= 0.45

@@ -368,14 +368,33 @@ def _layout_curve(s) -> str | None:
     return active.name if active is not None and active.type == 'CURVE' else None
 
 
-def crowd_settings_from(s, styles, count) -> crowd.CrowdSettings:
-    """CrowdSettings from the panel's properties."""
+def _routes(s) -> list[str]:
+    """The selected curve objects, as routes, when the panel asks for them."""
+    if not getattr(s, "use_routes", False):
+        return []
+    return sorted(o.name for o in bpy.context.view_layer.objects
+                  if o.type == 'CURVE' and o.select_get())
+
+
+def crowd_settings_from(s, styles, count, crowd_options: bool = False) -> crowd.CrowdSettings:
+    """CrowdSettings from the panel's properties (with `crowd_options`, the Crowd panel's
+    routes, avoidance, speed range and style change too)."""
+    extra = {}
+    if crowd_options:
+        if s.use_speed and s.speed_min > s.speed_max:
+            raise ValueError(f"speed range: min {s.speed_min:.2f} is above max {s.speed_max:.2f} m/s")
+        routes = _routes(s)
+        if s.use_routes and not routes:
+            raise ValueError("'Selected curves as routes' is on but no curve is selected")
+        extra = dict(avoid=s.avoid, radius=s.radius, routes=routes,
+                     speed=(s.speed_min, s.speed_max) if s.use_speed else None,
+                     style_changes=[(s.change_after, s.change_style)] if s.change_style else [])
     return crowd.CrowdSettings(
         styles=styles, count=count, steps=s.steps, duration=s.duration if s.use_duration else 0.0,
         seed=s.seed, layout=s.layout, spacing=s.spacing, area=tuple(s.area),
         curve=_layout_curve(s), lanes=s.lanes, time_offset=s.time_offset,
         variation=s.variation, body=s.body, bake=s.bake_after, remove_drivers=s.remove_drivers,
-        frame_start=bpy.context.scene.frame_start)
+        frame_start=bpy.context.scene.frame_start, **extra)
 
 
 class LOCOSTYLE_OT_generate(bpy.types.Operator):
@@ -398,8 +417,13 @@ class LOCOSTYLE_OT_generate(bpy.types.Operator):
         try:
             for name, _ in styles:
                 lib.check_style(name)
-            settings = crowd_settings_from(s, styles, s.count)
-            chars = crowd.build_crowd(lib.skeleton, crowd.library_source(lib, s.action or "walk"), settings)
+            settings = crowd_settings_from(s, styles, s.count, crowd_options=self.crowd_mix)
+            if self.crowd_mix and settings.style_changes:
+                lib.check_style(settings.style_changes[0][1])
+            ground = crowd.ground_function(s.ground) if (self.crowd_mix and s.ground) else None
+            chars = crowd.build_crowd(lib.skeleton,
+                                      crowd.library_source(lib, s.action or "walk", ground=ground),
+                                      settings)
         except ValueError as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}

@@ -131,6 +131,21 @@ class VIEW3D_PT_locostyle_crowd(_Panel, bpy.types.Panel):
         side.operator("locostyle.mix_remove", icon='REMOVE', text="")
         col.prop(s, "variation")
         col.prop(s, "time_offset")
+        box = col.box()
+        box.prop(s, "use_routes")
+        box.prop(s, "avoid")
+        if s.avoid:
+            box.prop(s, "radius")
+        row = box.row(align=True)
+        row.prop(s, "use_speed", text="", icon='SORTTIME')
+        sub = row.row(align=True)
+        sub.enabled = s.use_speed
+        sub.prop(s, "speed_min")
+        sub.prop(s, "speed_max")
+        box.prop(s, "ground")
+        row = box.row(align=True)
+        row.prop(s, "change_style")
+        row.prop(s, "change_after", text="after")
         op = col.operator("locostyle.generate", text="Generate Crowd", icon='COMMUNITY')
         op.crowd_mix = True
 

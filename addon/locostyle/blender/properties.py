@@ -35,6 +35,10 @@ def _is_curve(self, obj):
     return obj.type == 'CURVE'
 
 
+def _is_mesh(self, obj):
+    return obj.type == 'MESH'
+
+
 class LOCOSTYLE_PG_style(bpy.types.PropertyGroup):
     """One style of the open library, with its example clips."""
     name: StringProperty(name="Style")
@@ -105,6 +109,23 @@ class LOCOSTYLE_PG_settings(bpy.types.PropertyGroup):
     mix_index: IntProperty(default=0)
     variation: FloatProperty(name="Height variation", default=0.05, min=0.0, max=0.5, subtype='FACTOR')
     time_offset: IntProperty(name="Time offset", default=0, min=0, description="Max random start delay (frames)")
+    use_routes: BoolProperty(name="Selected curves as routes", default=False,
+                             description="Every selected curve is a route: Count characters walk each, "
+                                         "on its lanes (crossing streams, head-on corridors)")
+    avoid: BoolProperty(name="Avoid each other", default=False,
+                        description="Along curves: plan the characters together so that none walks "
+                                    "through another (reciprocal avoidance)")
+    radius: FloatProperty(name="Personal space", default=0.35, min=0.1, max=2.0, unit='LENGTH',
+                          description="Radius each character keeps clear around itself")
+    use_speed: BoolProperty(name="Speed range", default=False,
+                            description="Draw each character's walking speed from a range")
+    speed_min: FloatProperty(name="Min", default=0.9, min=0.1, max=5.0, unit='VELOCITY')
+    speed_max: FloatProperty(name="Max", default=1.3, min=0.1, max=5.0, unit='VELOCITY')
+    ground: PointerProperty(name="Ground", type=bpy.types.Object, poll=_is_mesh,
+                            description="A mesh the characters walk on (along curves), feet on its surface")
+    change_style: StringProperty(name="Then style", default="",
+                                 description="Along curves: after 'Change after' metres, walk in this style")
+    change_after: FloatProperty(name="Change after", default=10.0, min=0.0, unit='LENGTH')
     # apply to own armature
     target: PointerProperty(name="Armature", type=bpy.types.Object, poll=_is_armature)
     preset: EnumProperty(name="Bone map", items=PRESET_ITEMS, default='AUTO')
