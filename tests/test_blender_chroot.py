@@ -17,12 +17,21 @@ SUITES = [s for s in os.environ.get("LOCOSTYLE_CHROOTS", "").replace(",", " ").s
 CACHE = Path(os.environ.get("LOCOSTYLE_CHROOT_CACHE", "/var/cache/locostyle/chroots"))
 
 
+
+def _default_sigint():
+    """In the child, SIGINT back to its default: a test run started in the background (a
+    shell without job control, nohup) hands its children SIGINT ignored, and a shell
+    cannot undo that; a user's Ctrl-C in a terminal is what these tests stand for."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
 def _mounts_under(path: Path) -> list[str]:
     with open("/proc/self/mounts") as f:
         return [line.split()[1] for line in f if line.split()[1].startswith(str(path) + "/")]
 
 
 def _run(*args, env=None, **kwargs):
+    kwargs.setdefault("preexec_fn", _default_sigint)
     return subprocess.run(["bash", str(SCRIPT), *args], capture_output=True, text=True, env=env, timeout=600,
                           **kwargs)
 
@@ -69,6 +78,7 @@ def test_a_failing_command_leaves_no_mount():
 def test_a_killed_run_leaves_no_mount():
     suite = _need_chroot()
     proc = subprocess.Popen(["bash", str(SCRIPT), suite, "run", "/bin/bash", "-c", "echo started; sleep 60"],
+                            preexec_fn=_default_sigint,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert "started" in proc.stdout.readline() or "started" in proc.stdout.readline()
@@ -99,6 +109,7 @@ def test_mounts_left_by_a_kill_9_are_cleared_by_the_next_run():
     deletes through a bind mount)."""
     suite = _need_chroot()
     proc = subprocess.Popen(["bash", str(SCRIPT), suite, "run", "/bin/bash", "-c", "echo started $$; exec sleep 60"],
+                            preexec_fn=_default_sigint,
                             stdout=subprocess.PIPE, text=True)
     leftover = None
     try:

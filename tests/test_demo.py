@@ -23,6 +23,14 @@ COUNT = 6                           # characters in the --quick demo
 pytestmark = pytest.mark.skipif(BLENDER is None, reason="blender is not installed")
 
 
+
+def _default_sigint():
+    """In the child, SIGINT back to its default: a test run started in the background (a
+    shell without job control, nohup) hands its children SIGINT ignored, and a shell
+    cannot undo that; a user's Ctrl-C in a terminal is what these tests stand for."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
 def run_demo(out: Path, *extra, timeout=900):
     return subprocess.run(["bash", str(ROOT / "demo.sh"), "--quick", "--out", str(out), *extra],
                           cwd=ROOT, capture_output=True, text=True, timeout=timeout)
@@ -140,7 +148,7 @@ def test_ctrl_c_leaves_no_half_written_file(tmp_path):
     out = tmp_path / "interrupted"
     proc = subprocess.Popen(["bash", str(ROOT / "demo.sh"), "--quick", "--out", str(out)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True, preexec_fn=_default_sigint)
     seen = []
     for line in proc.stdout:                           # interrupt once training has begun
         seen.append(line)
