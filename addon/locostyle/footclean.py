@@ -93,17 +93,25 @@ def flatten_toes(positions: np.ndarray, planted: np.ndarray, ankle: int, toe: in
             w = 1.0 if f >= start else _smooth(1.0 - (start - f) / (ramp + 1.0))
             weight[f] = max(weight[f], w)
     for f in np.flatnonzero(weight > 0):
-        a = out[f, ankle].astype(np.float64)
-        v = out[f, toe].astype(np.float64) - a
-        length = float(np.linalg.norm(v))
-        want = min(a[1] + v[1], toe_floor + GROUND_TOLERANCE)
-        dy = (want - a[1]) * weight[f] + v[1] * (1.0 - weight[f])
-        flat = math.hypot(v[0], v[2])
-        if length < 1e-6 or flat < 1e-6 or abs(dy) >= length:
-            continue
-        k = math.sqrt(length * length - dy * dy) / flat
-        out[f, toe] = (a + np.array([v[0] * k, dy, v[2] * k])).astype(np.float32)
+        a_y, t_y = float(out[f, ankle, 1]), float(out[f, toe, 1])
+        want = min(t_y, toe_floor + GROUND_TOLERANCE)
+        toe_to_height(out, f, ankle, toe, weight[f] * want + (1.0 - weight[f]) * t_y)
     return out
+
+
+def toe_to_height(positions: np.ndarray, frame: int, ankle: int, toe: int, height: float) -> None:
+    """Turn one frame's foot about its ankle (in place, the foot's length kept, its
+    direction on the ground kept) so that the toe is at `height`; left as it is where the
+    foot cannot reach that height."""
+    a = positions[frame, ankle].astype(np.float64)
+    v = positions[frame, toe].astype(np.float64) - a
+    length = float(np.linalg.norm(v))
+    dy = float(height) - a[1]
+    flat = math.hypot(v[0], v[2])
+    if length < 1e-6 or flat < 1e-6 or abs(dy) >= length:
+        return
+    k = math.sqrt(length * length - dy * dy) / flat
+    positions[frame, toe] = (a + np.array([v[0] * k, dy, v[2] * k])).astype(positions.dtype)
 
 
 def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: int = DEFAULT_RAMP,
@@ -266,4 +274,4 @@ def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[
 
 
 __all__ = ["clean_feet", "flatten_toes", "heel_lift_frame", "pin_targets", "planted_mask",
-           "stance_mask"]
+           "stance_mask", "toe_to_height"]

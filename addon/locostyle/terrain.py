@@ -150,16 +150,8 @@ def _toes_on_terrain(out: np.ndarray, flat: np.ndarray, planted: np.ndarray, ank
     for start, end in ct.contact_intervals(planted):
         lift = start + footclean.heel_lift_frame(flat[start:end, ankle, 1])
         for f in range(start, lift):
-            a = res[f, ankle].astype(np.float64)
-            v = res[f, toe].astype(np.float64) - a
-            length = float(np.linalg.norm(v))
             want = float(_heights(ground, res[f, toe][[0, 2]].astype(np.float64))) + flat[f, toe, 1]
-            dy = want - a[1]
-            horiz = math.hypot(v[0], v[2])
-            if length < 1e-6 or horiz < 1e-6 or abs(dy) >= length:
-                continue
-            k = math.sqrt(length * length - dy * dy) / horiz
-            res[f, toe] = (a + np.array([v[0] * k, dy, v[2] * k])).astype(np.float32)
+            footclean.toe_to_height(res, f, ankle, toe, want)
     return res
 
 
