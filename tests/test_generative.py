@@ -150,10 +150,10 @@ def test_foot_pins_can_stand_on_the_floor():
 
 
 def test_foot_pin_ramps_are_smooth():
-    assert footclean._smooth(0.0) == 0.0 and footclean._smooth(1.0) == 1.0
-    assert footclean._smooth(0.5) == pytest.approx(0.5)
+    assert footclean.smoothstep(0.0) == 0.0 and footclean.smoothstep(1.0) == 1.0
+    assert footclean.smoothstep(0.5) == pytest.approx(0.5)
     # zero slope at both ends
-    assert footclean._smooth(1e-3) < 1e-5 and 1.0 - footclean._smooth(1.0 - 1e-3) < 1e-5
+    assert footclean.smoothstep(1e-3) < 1e-5 and 1.0 - footclean.smoothstep(1.0 - 1e-3) < 1e-5
     # one foot moving at constant speed, planted over frames 10..19
     F = 30
     pos = np.zeros((F, 21, 3), np.float32)

@@ -18,13 +18,14 @@ distance between any two agents' hips over time.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from . import synthesis
 from .library import NEUTRAL, Library
+from .pathfollow import DensePath
 
 #: radius (m) of an agent's disc in the plan: two agents' planned tracks stay twice that
 #: apart; the walks follow them within about 10 cm (the hips stay >= 0.45 m apart)
@@ -103,27 +104,24 @@ def preferred_speeds(library: Optional[Library], agents: Sequence[Agent],
 
 
 class _Route:
-    """A route sampled densely for nearest-point tracking while planning."""
+    """A route tracked while planning: its nearest point follows the agent along it
+    (``pathfollow.DensePath``, so a route that crosses itself is walked in order)."""
 
     def __init__(self, points: np.ndarray, ds: float = 0.05):
-        poly = synthesis.Polyline(points)
-        self.length = poly.length
-        n = max(2, int(math.ceil(self.length / ds)) + 1)
-        self.s = np.linspace(0.0, self.length, n)
-        self.p = np.array([poly.point(float(v))[0] for v in self.s])
+        self.path = DensePath(synthesis.Polyline(points), ds=ds)
+        self.length = self.path.length
+        self.goal = np.array([self.path.px[-1], self.path.pz[-1]])
         self.idx = 0
 
     def aim(self, q: np.ndarray, lookahead: float) -> Tuple[np.ndarray, float]:
         """(the point to head for, metres left to the goal) from position q: the route
-        point `lookahead` beyond q's nearest one (searched near the last, so a route that
-        crosses itself is walked in order); near the goal, the goal itself."""
-        lo, hi = max(0, self.idx - 10), min(len(self.s), self.idx + 80)
-        self.idx = lo + int(np.argmin(((self.p[lo:hi] - q) ** 2).sum(1)))
-        along = self.length - self.s[self.idx]
+        point `lookahead` beyond q's nearest one; near the goal, the goal itself."""
+        self.idx = self.path.nearest(float(q[0]), float(q[1]), self.idx)
+        at = self.idx * self.path.ds
+        along = self.length - at
         if along <= lookahead:
-            return self.p[-1], float(np.linalg.norm(self.p[-1] - q))
-        k = int(np.searchsorted(self.s, self.s[self.idx] + lookahead))
-        return self.p[min(k, len(self.s) - 1)], float(along)
+            return self.goal, float(np.linalg.norm(self.goal - q))
+        return np.array(self.path.point(at + lookahead)), float(along)
 
 
 def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid: bool = True,
@@ -198,9 +196,9 @@ TRACK_LOOKAHEAD = 0.4
 def _track_path(plan: Plan, spacing: float = 0.25) -> Tuple[np.ndarray, np.ndarray]:
     """(the plan's track, smoothed, as a path of points about `spacing` apart (P, 2), the
     time at which the plan passes each (P,))."""
-    from .pathfollow import _gauss
+    from .features import gaussian_smooth_numpy
     sigma = TRACK_SIGMA / max(float(plan.times[1] - plan.times[0]), 1e-6) if len(plan.times) > 1 else 0
-    smooth = _gauss(plan.positions, sigma)
+    smooth = gaussian_smooth_numpy(plan.positions, sigma)
     smooth[0], smooth[-1] = plan.positions[0], plan.positions[-1]
     plan = Plan(times=plan.times, positions=smooth, arrival=plan.arrival, speed=plan.speed)
     prog = plan.progress()

@@ -17,6 +17,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from . import contacts as ct
+from .features import gaussian_smooth_numpy
 from . import pose
 from . import skeleton as sk
 
@@ -53,7 +54,7 @@ def planted_mask(positions: np.ndarray, frame_time: float, primitives=None,
     return pl
 
 
-def _smooth(t: float) -> float:
+def smoothstep(t: float) -> float:
     """Smoothstep 3t^2 - 2t^3: a ramp whose slope is zero at both ends (a linear ramp
     kinks the ankle's path where the pin starts and ends)."""
     return t * t * (3.0 - 2.0 * t)
@@ -90,10 +91,10 @@ def flatten_toes(positions: np.ndarray, planted: np.ndarray, ankle: int, toe: in
     for start, end in ct.contact_intervals(planted):
         lift = start + heel_lift_frame(out[start:end, ankle, 1], heel_lift)
         for f in range(max(0, start - ramp), lift):
-            w = 1.0 if f >= start else _smooth(1.0 - (start - f) / (ramp + 1.0))
+            w = 1.0 if f >= start else smoothstep(1.0 - (start - f) / (ramp + 1.0))
             weight[f] = max(weight[f], w)
     for f in np.flatnonzero(weight > 0):
-        a_y, t_y = float(out[f, ankle, 1]), float(out[f, toe, 1])
+        t_y = float(out[f, toe, 1])
         want = min(t_y, toe_floor + GROUND_TOLERANCE)
         toe_to_height(out, f, ankle, toe, weight[f] * want + (1.0 - weight[f]) * t_y)
     return out
@@ -151,7 +152,7 @@ def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: in
                 pivot = np.minimum(ank[lift:, 1], ground[1] + GROUND_TOLERANCE - vec[lift:, 1])
                 if lift > 0:   # fade the step from the flat foot's height to the pivot's
                     k = np.arange(n - lift, dtype=np.float64)
-                    fade = np.array([1.0 - _smooth(min(x / (ramp + 1.0), 1.0)) for x in k])
+                    fade = np.array([1.0 - smoothstep(min(x / (ramp + 1.0), 1.0)) for x in k])
                     pivot += (tgt[lift - 1, 1] - pivot[0]) * fade
                 tgt[lift:, 1] = pivot
         lo, hi = max(0, start - ramp), min(F, end + ramp)
@@ -159,10 +160,10 @@ def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: in
             if start <= f < end:
                 wf, t = 1.0, tgt[f - start]
             elif f < start:   # the pin's offset at its first frame, fading out before it
-                wf = _smooth(1.0 - (start - f) / (ramp + 1.0))
+                wf = smoothstep(1.0 - (start - f) / (ramp + 1.0))
                 t = positions[f, ankle] + (tgt[0] - ank[0])
             else:             # ... and after its last frame: the foot keeps its own motion
-                wf = _smooth(1.0 - (f - end + 1) / (ramp + 1.0))
+                wf = smoothstep(1.0 - (f - end + 1) / (ramp + 1.0))
                 t = positions[f, ankle] + (tgt[-1] - ank[-1])
             if wf > weights[f]:
                 weights[f] = wf
@@ -217,16 +218,9 @@ def drop_pelvis(positions: np.ndarray, pins: dict, max_drop: Optional[float] = N
     k = int(round(DROP_SMOOTH))
     padded = np.pad(need, k, mode="edge")
     env = np.max(np.stack([padded[i:i + F] for i in range(2 * k + 1)]), axis=0)
-    env = features_smooth(env, DROP_SMOOTH)
+    env = gaussian_smooth_numpy(env, DROP_SMOOTH)
     out[:, :, 1] -= env[:, None].astype(np.float32)
     return out
-
-
-def features_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian smoothing of a 1D signal (sigma in frames), edges replicated."""
-    r = int(math.ceil(3 * sigma))
-    w = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
-    return np.convolve(np.pad(x, r, mode="edge"), w / w.sum(), mode="valid")
 
 
 def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[np.ndarray] = None,

@@ -21,7 +21,7 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from .features import TURN_VELOCITY, VELOCITY_X, VELOCITY_Z
+from .features import TURN_VELOCITY, VELOCITY_X, VELOCITY_Z, gaussian_smooth_numpy
 
 #: the travel direction is the world velocity smoothed over this long (seconds, sigma):
 #: about a gait cycle, so the left-right sway of every step stays in the motion
@@ -36,21 +36,6 @@ MAX_TURN_RATE = math.radians(120.0)
 #: (metres, Gaussian sigma), as people do not turn on the spot
 CORNER_ROUNDING = 0.25
 _DS = 0.02   # arc-length sampling of the path tangent (metres)
-
-
-def _gauss(x: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian smoothing along axis 0 of a 1D or 2D array, edges replicated (sigma in
-    samples)."""
-    x = np.asarray(x, dtype=np.float64)
-    if sigma <= 0 or x.shape[0] < 2:
-        return x.copy()
-    r = int(math.ceil(3.0 * sigma))
-    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
-    k /= k.sum()
-    if x.ndim == 1:
-        return np.convolve(np.pad(x, r, mode="edge"), k, mode="valid")
-    return np.stack([np.convolve(np.pad(x[:, j], r, mode="edge"), k, mode="valid")
-                     for j in range(x.shape[1])], axis=1)
 
 
 def root_track(features: np.ndarray, frame_time: float, start: Tuple[float, float],
@@ -75,7 +60,7 @@ def root_track(features: np.ndarray, frame_time: float, start: Tuple[float, floa
 def _progress(vel: np.ndarray, frame_time: float) -> Tuple[np.ndarray, np.ndarray]:
     """(travel direction (F,) unwrapped, progress (F,) in metres along it) of world root
     velocities (F, 2)."""
-    sm = _gauss(vel, TRAVEL_SIGMA / frame_time)
+    sm = gaussian_smooth_numpy(vel, TRAVEL_SIGMA / frame_time)
     travel = np.unwrap(np.arctan2(sm[:, 0], sm[:, 1]))
     speed_along = np.maximum((vel * np.stack([np.sin(travel), np.cos(travel)], 1)).sum(1), 0.0)
     return travel, np.concatenate([[0.0], np.cumsum(speed_along[:-1] * frame_time)])
@@ -105,12 +90,12 @@ def follow_path(features: np.ndarray, frame_time: float, poly, start_heading: fl
     n = f.shape[0]
     if n < 3:
         return f, float(start_heading)
-    dense = _Dense(poly, rounding=CORNER_ROUNDING)
+    dense = DensePath(poly, rounding=CORNER_ROUNDING)
     # the walk as generated: its own heading, and its direction of travel relative to it
     _, h_nat, vel = root_track(f, frame_time, (0.0, 0.0), 0.0)
     travel, _ = _progress(vel, frame_time)
-    crab = travel - _gauss(h_nat, TRAVEL_SIGMA / frame_time)
-    h_smooth = _gauss(h_nat, TRAVEL_SIGMA / frame_time)
+    crab = travel - gaussian_smooth_numpy(h_nat, TRAVEL_SIGMA / frame_time)
+    h_smooth = gaussian_smooth_numpy(h_nat, TRAVEL_SIGMA / frame_time)
     ft = float(frame_time)
     alpha = 1.0 - math.exp(-ft / AIM_LAG)
     max_step = MAX_TURN_RATE * ft
@@ -144,7 +129,7 @@ def follow_path(features: np.ndarray, frame_time: float, poly, start_heading: fl
     return _apply(f, delta - delta[0], frame_time), float(h0 + delta[0])
 
 
-class _Dense:
+class DensePath:
     """A polyline sampled every few centimetres (uniformly in arc length), for
     nearest-point tracking."""
 
@@ -155,7 +140,7 @@ class _Dense:
         s = np.linspace(0.0, self.length, m)
         p = np.stack([np.interp(s, poly.cum, poly.p[:, 0]), np.interp(s, poly.cum, poly.p[:, 1])], 1)
         if rounding > 0 and m > 3:
-            p = _gauss(p, rounding / self.ds)
+            p = gaussian_smooth_numpy(p, rounding / self.ds)
             p[0], p[-1] = poly.p[0], poly.p[-1]
         self.px, self.pz = p[:, 0].tolist(), p[:, 1].tolist()
         _, tangent = poly.point(self.length)

@@ -48,7 +48,7 @@ import numpy as np
 
 from . import features
 from . import skeleton as sk
-from .footclean import clean_feet
+from .footclean import clean_feet, smoothstep
 from .library import NEUTRAL, Library
 from .pathfollow import follow_path, root_track, travel_distance
 from .stitching import DEFAULT_BLEND, integrate_root, stitch
@@ -362,13 +362,9 @@ def _sample_walk(library: Library, walk: Sequence[str], style, rng: np.random.Ge
     for i, (old, d_old) in faded.items():
         new, d_new = clips[i]
         T = new.shape[0]
-        w = np.array([_smoothstep(t / max(T - 1, 1)) for t in range(T)], dtype=np.float32)
+        w = np.array([smoothstep(t / max(T - 1, 1)) for t in range(T)], dtype=np.float32)
         clips[i] = ((1.0 - w)[:, None] * old + w[:, None] * new, 0.5 * (d_old + d_new))
     return [c for c, _ in clips], [d for _, d in clips]
-
-
-def _smoothstep(t: float) -> float:
-    return t * t * (3.0 - 2.0 * t)
 
 
 def _runs(items: Sequence) -> List[Tuple[int, int]]:
@@ -458,7 +454,7 @@ def _join(clips: Sequence[np.ndarray], durations: Sequence[float], frame_time: f
     for k, (start, n) in enumerate(spans):
         w_new = widths[k]
         w_old = widths[k - 1] if k > 0 else w_new
-        ramp = np.array([_smoothstep(t / max(n - 1, 1)) for t in range(n)], np.float32)
+        ramp = np.array([smoothstep(t / max(n - 1, 1)) for t in range(n)], np.float32)
         weights[w_new][start:start + n] = ramp if w_old != w_new else 1.0
         if w_old != w_new:
             weights[w_old][start:start + n] = 1.0 - ramp
@@ -683,13 +679,14 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                 if longer is None:
                     break
                 rng.bit_generator.state = state   # the same draws, one pair more or less
+                sigma2 = sigma_of(longer)
                 c2, d2 = _sample_walk(library, longer, styles_of(longer), rng, seeds, z,
                                       straight, consistent, float(start_heading), speed, action)
-                miss2 = _path_miss(c2, d2, ft, blend, sigma_of(longer), poly,
+                miss2 = _path_miss(c2, d2, ft, blend, sigma2, poly,
                                    float(start_heading), path_lookahead)
                 if abs(miss2) >= abs(miss):
                     break
-                walk, chosen, durations, miss, sigma = longer, c2, d2, miss2, sigma_of(longer)
+                walk, chosen, durations, miss, sigma = longer, c2, d2, miss2, sigma2
     else:
         pos, head = np.asarray(start_pos, dtype=np.float64), float(start_heading)
         s_done = 0.0

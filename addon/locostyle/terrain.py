@@ -19,6 +19,7 @@ import numpy as np
 
 from . import contacts as ct
 from . import footclean, pose
+from .features import gaussian_smooth_numpy
 
 Ground = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -62,10 +63,6 @@ def _heights(ground: Ground, xz: np.ndarray) -> np.ndarray:
     return y
 
 
-def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
-    return footclean.features_smooth(np.asarray(x, dtype=np.float64), max(sigma, 1e-3))
-
-
 def foot_offsets(positions: np.ndarray, planted: np.ndarray, ankle: int, toe: int,
                  ground: Ground, ramp: int = footclean.DEFAULT_RAMP) -> np.ndarray:
     """(F,) the terrain height one foot stands at, frame by frame: during each contact the
@@ -85,13 +82,13 @@ def foot_offsets(positions: np.ndarray, planted: np.ndarray, ankle: int, toe: in
     out = np.empty(F)
     if not keys:
         out[:] = _heights(ground, positions[:, ankle][:, [0, 2]])
-        return _smooth(out, 3.0)
+        return gaussian_smooth_numpy(out, 3.0)
     out[:keys[0][0] + 1] = keys[0][2]
     for (a0, a1, ha), (b0, b1, hb) in zip(keys[:-1], keys[1:]):
         out[a0:a1 + 1] = ha
         n = b0 - a1
         for f in range(a1 + 1, b0):
-            out[f] = ha + (hb - ha) * footclean._smooth((f - a1) / n)
+            out[f] = ha + (hb - ha) * footclean.smoothstep((f - a1) / n)
     last = keys[-1]
     out[last[0]:] = last[2]
     return out
@@ -110,7 +107,7 @@ def place_on_ground(positions: np.ndarray, frame_time: float, ground: Ground,
     for side, col in (("L", ct.LEFT), ("R", ct.RIGHT)):
         _, _, ankle, toe = pose.LEGS[side]
         feet[side] = foot_offsets(pos, planted[:, col], ankle, toe, ground)
-    body = _smooth(0.5 * (feet["L"] + feet["R"]), BODY_SIGMA / frame_time)
+    body = gaussian_smooth_numpy(0.5 * (feet["L"] + feet["R"]), BODY_SIGMA / frame_time)
     flat = pos.copy()
     out = pos.copy()
     out[:, :, 1] += body[:, None].astype(np.float32)
