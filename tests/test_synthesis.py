@@ -263,3 +263,35 @@ def test_style_changes_along_the_way(lib):
         synthesis.generate_motion(lib, steps=6, style_changes=[(1.0, "angry")])
     with pytest.raises(ValueError, match="distance"):
         synthesis.generate_motion(lib, steps=6, style_changes=[(-1.0, "old")])
+
+
+def test_variation_transfer_keeps_the_style_mean_and_the_neutral_spread(lib, monkeypatch):
+    prim = lib.primitive_names("walk")[1]
+    post_s, post_n = lib.posterior(prim, "proud"), lib.posterior(prim, "neutral")
+    k = post_s.shape[1] // 2
+    idx = np.arange(len(post_s))
+    mu_s = np.ascontiguousarray(post_s[:, :k])
+    s_mean, n_mean = synthesis.mean_decodes(lib, prim, "proud")
+    style_only = synthesis._decode(lib, prim, "proud", len(idx), 0, mu_s)
+    neutral = synthesis._decode(lib, prim, "neutral", len(idx), 0, np.ascontiguousarray(post_n[:, :k]))
+    np.testing.assert_allclose(style_only.mean(axis=0), s_mean, atol=1e-5)
+    # off: exactly the style decoder; neutral steps are never touched
+    monkeypatch.setattr(synthesis, "VARIATION_TRANSFER", 0.0)
+    np.testing.assert_array_equal(
+        synthesis.decode_latents(lib, prim, "proud", len(idx), 0, mu_s, idx, neutral_noise=0), style_only)
+    monkeypatch.setattr(synthesis, "VARIATION_TRANSFER", 1.0)
+    np.testing.assert_array_equal(
+        synthesis.decode_latents(lib, prim, "neutral", len(idx), 0,
+                                 np.ascontiguousarray(post_n[:, :k]), idx, neutral_noise=0), neutral)
+    # all the way: the style's mean step with the neutral steps' variation around it
+    full = synthesis.decode_latents(lib, prim, "proud", len(idx), 0, mu_s, idx, neutral_noise=0)
+    np.testing.assert_allclose(full.mean(axis=0), s_mean, atol=1e-4)
+    np.testing.assert_allclose(full - full.mean(axis=0), neutral - n_mean, atol=1e-4)
+    # part way: the mix of the two, and a walk in the style still differs from neutral
+    monkeypatch.setattr(synthesis, "VARIATION_TRANSFER", 0.7)
+    part = synthesis.decode_latents(lib, prim, "proud", len(idx), 0, mu_s, idx, neutral_noise=0)
+    np.testing.assert_allclose(part, 0.3 * style_only + 0.7 * full, atol=1e-4)
+    lib._derived.clear()
+    a = synthesis.generate_motion(lib, "neutral", steps=5, seed=1, clean=False)
+    b = synthesis.generate_motion(lib, "proud", steps=5, seed=1, clean=False)
+    assert not np.allclose(a.features[:30], b.features[:30])

@@ -133,6 +133,57 @@ def sample_latents(library: Library, primitive: str, style: str, n: int,
     return (mu + float(temperature) * np.exp(0.5 * logvar) * eps).astype(np.float32), i
 
 
+#: share of a styled step taken from the neutral decode of the same training step, moved
+#: onto the style's mean step (``decode_latents``): the style decoder, bent towards one
+#: example, narrows the variety of what it decodes (the active style's windows as alike as
+#: its one example file's: diversity 0.47 of real active walking); the neutral decoder keeps
+#: the variety of the neutral training walks (0: the style decoder alone; 0.5 / 0.7 / 1:
+#: active diversity 0.61 / 0.72 / 0.92, masculine FD 87 / 111 / 167: docs/quality.md)
+VARIATION_TRANSFER = 0.7
+
+
+def mean_decodes(library: Library, primitive: str, style: str) -> Tuple[np.ndarray, np.ndarray]:
+    """((window, 66) mean of the style's decoded latent-pool means, the same for neutral):
+    the two mean steps ``decode_latents`` measures a step's variation against (cached)."""
+    def make():
+        post_s = library.posterior(primitive, style)
+        post_n = library.posterior(primitive, NEUTRAL)
+        k_s, k_n = post_s.shape[1] // 2, post_n.shape[1] // 2
+        s = _decode(library, primitive, style, len(post_s), 0,
+                    np.ascontiguousarray(post_s[:, :k_s])).mean(axis=0)
+        m = _decode(library, primitive, NEUTRAL, len(post_n), 0,
+                    np.ascontiguousarray(post_n[:, :k_n])).mean(axis=0)
+        return s, m
+    return library.derived(("mean_decodes", primitive, style), make)
+
+
+def decode_latents(library: Library, primitive: str, style: str, n: int, seed: int,
+                   lat: Optional[np.ndarray], idx: Optional[np.ndarray],
+                   neutral_noise: float = Z_TEMPERATURE) -> np.ndarray:
+    """(n, window, 66) un-normalised steps decoded from latents ``lat`` drawn around the
+    latent-pool steps ``idx`` (``sample_latents``). For a style whose pool is the neutral
+    training steps, the share ``VARIATION_TRANSFER`` of each step is the neutral decode of
+    the same training step (its posterior, ``neutral_noise`` times its spread), moved from
+    the neutral mean step onto the style's: the style's mean and the neutral variety."""
+    clips = _decode(library, primitive, style, n, seed, lat)
+    lam = float(VARIATION_TRANSFER)
+    if lam <= 0 or style == NEUTRAL or idx is None:
+        return clips
+    post_n = library.posterior(primitive, NEUTRAL)
+    post_s = library.posterior(primitive, style)
+    if post_n is None or post_s is None or len(post_n) != len(post_s):
+        return clips       # a pool that is not the neutral steps (style_pool "example")
+    k = post_n.shape[1] // 2
+    idx = np.asarray(idx, dtype=np.int64)
+    lat_n = post_n[idx, :k].astype(np.float64)
+    if neutral_noise > 0:
+        eps = np.random.default_rng((int(seed) ^ 0x5EED) & 0x7FFFFFFFFFFFFFFF).standard_normal((len(idx), k))
+        lat_n = lat_n + neutral_noise * np.exp(0.5 * post_n[idx, k:].astype(np.float64)) * eps
+    neutral = _decode(library, primitive, NEUTRAL, n, seed, np.ascontiguousarray(lat_n, dtype=np.float32))
+    s_mean, n_mean = mean_decodes(library, primitive, style)
+    return ((1.0 - lam) * clips + lam * (neutral - n_mean + s_mean)).astype(np.float32)
+
+
 def _decode(library: Library, primitive: str, style: str, n: int, seed: int,
             lat: Optional[np.ndarray]) -> np.ndarray:
     vae = library.vae(primitive, style)
@@ -170,7 +221,7 @@ def sample_steps(library: Library, primitive: str, style: str, n: int, seed: int
     zrng = np.random.default_rng(seed)
     rng = rng if rng is not None else zrng
     lat, idx = sample_latents(library, primitive, style, n, zrng, z, indices=indices)
-    clips = _decode(library, primitive, style, n, seed, lat)
+    clips = decode_latents(library, primitive, style, n, seed, lat, idx)
     model = library.duration_model(primitive, style)
     if idx is None:
         return clips, model.sample(int(n), rng)
@@ -236,8 +287,9 @@ def instance_geometry(library: Library, primitive: str, style: str = NEUTRAL
     def make():
         post = library.posterior(primitive, style)
         lat = post.shape[1] // 2
-        clips = _decode(library, primitive, style, len(post), 0,
-                        np.ascontiguousarray(post[:, :lat]))
+        clips = decode_latents(library, primitive, style, len(post), 0,
+                               np.ascontiguousarray(post[:, :lat]), np.arange(len(post)),
+                               neutral_noise=0.0)
         d = library.pool_durations(primitive, style)
         if d is None or len(d) != len(post):
             d = np.full(len(post), math.exp(library.duration_model(primitive, style).mean))
