@@ -266,6 +266,7 @@ def test_style_changes_along_the_way(lib):
 
 
 def test_variation_transfer_keeps_the_style_mean_and_the_neutral_spread(lib, monkeypatch):
+    monkeypatch.setattr(synthesis, "EXAMPLE_VARIATION", 0.0)
     prim = lib.primitive_names("walk")[1]
     post_s, post_n = lib.posterior(prim, "proud"), lib.posterior(prim, "neutral")
     k = post_s.shape[1] // 2
@@ -295,3 +296,34 @@ def test_variation_transfer_keeps_the_style_mean_and_the_neutral_spread(lib, mon
     a = synthesis.generate_motion(lib, "neutral", steps=5, seed=1, clean=False)
     b = synthesis.generate_motion(lib, "proud", steps=5, seed=1, clean=False)
     assert not np.allclose(a.features[:30], b.features[:30])
+
+
+def test_example_variation_adds_the_examples_own_steps(lib, monkeypatch, tmp_path):
+    variations = lib.style_models["proud"].variations
+    prim = next(p for p in lib.primitive_names("walk") if p in variations)
+    var = variations[prim]
+    assert var.ndim == 3 and len(var) >= 2
+    np.testing.assert_allclose(var.mean(axis=0), 0.0, atol=1e-4)   # instances minus their mean
+    # stored in the file and read back
+    lib.save(tmp_path / "copy.lib")
+    back = Library.load(tmp_path / "copy.lib")
+    np.testing.assert_array_equal(back.style_models["proud"].variations[prim], var)
+    post = lib.posterior(prim, "proud")
+    k = post.shape[1] // 2
+    idx = np.arange(8) % len(post)
+    mu = np.ascontiguousarray(post[idx, :k])
+    monkeypatch.setattr(synthesis, "VARIATION_TRANSFER", 0.0)
+    plain = synthesis._decode(lib, prim, "proud", len(idx), 5, mu)
+    monkeypatch.setattr(synthesis, "EXAMPLE_VARIATION", 1.0)
+    added = synthesis.decode_latents(lib, prim, "proud", len(idx), 5, mu, idx) - plain
+    # every step got one of the example's instance deviations, drawn from the seed
+    for d in added:
+        assert np.min(np.abs(var - d[None]).max(axis=(1, 2))) < 1e-4
+    again = synthesis.decode_latents(lib, prim, "proud", len(idx), 5, mu, idx) - plain
+    np.testing.assert_array_equal(added, again)
+    # neutral steps never get it
+    np.testing.assert_array_equal(
+        synthesis.decode_latents(lib, prim, "neutral", len(idx), 5,
+                                 np.ascontiguousarray(lib.posterior(prim)[idx, :k]), idx),
+        synthesis._decode(lib, prim, "neutral", len(idx), 5,
+                          np.ascontiguousarray(lib.posterior(prim)[idx, :k])))

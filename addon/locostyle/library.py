@@ -112,6 +112,11 @@ class StyleModel:
     #: reconstruction), un-normalised: the feature space's bias on this style, added to
     #: every decoded step of the style (``Library.residual``)
     residuals: Dict[str, np.ndarray] = field(default_factory=dict)
+    #: primitive -> (n, window, 66) the example's instances minus their mean,
+    #: un-normalised: the style's own step-to-step variation, a share of which sampling
+    #: adds to every decoded step (``synthesis.EXAMPLE_VARIATION``); empty for libraries
+    #: written before it existed
+    variations: Dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class Library:
@@ -317,6 +322,8 @@ class Library:
                 tensors[f"cvae/{sname}/{prim}/pool_durations"] = np.asarray(d, dtype=np.float32)
             for prim, r in s.residuals.items():
                 tensors[f"cvae/{sname}/{prim}/residual"] = np.asarray(r, dtype=np.float32)
+            for prim, v in s.variations.items():
+                tensors[f"cvae/{sname}/{prim}/variation"] = np.asarray(v, dtype=np.float32)
             style_meta[sname] = {"examples": list(s.examples), "alpha": float(s.alpha),
                                  "epochs": int(s.epochs), "seconds": float(s.seconds),
                                  "primitives": sorted(s.decoders),
@@ -420,6 +427,13 @@ class Library:
                     lambda _, t: t.shape == win_shape and np.isfinite(t).all(),
                     lambda _: f"{win_shape} finite values")
 
+            def style_variations(sname, prim_names):
+                return style_tensors(
+                    sname, prim_names, "variation",
+                    lambda _, t: t.ndim == 3 and t.shape[1:] == win_shape and len(t) > 0
+                    and np.isfinite(t).all(),
+                    lambda _: f"(n, {win_shape[0]}, {win_shape[1]}) finite values")
+
             def pool_durations(sname, prim_names):
                 def n_post(prim):
                     post = tensors.get(f"cvae/{sname}/{prim}/posterior")
@@ -444,6 +458,7 @@ class Library:
                     posteriors=style_posteriors(sname, sm["primitives"]),
                     pool_durations=pool_durations(sname, sm["primitives"]),
                     residuals=style_residuals(sname, sm["primitives"]),
+                    variations=style_variations(sname, sm["primitives"]),
                     history={k: [float(x) for x in typed(v, list, f"style '{sname}' history")]
                              for k, v in typed(sm.get("history", {}), dict,
                                                f"style '{sname}' history").items()})

@@ -140,6 +140,12 @@ def sample_latents(library: Library, primitive: str, style: str, n: int,
 #: the variety of the neutral training walks (0: the style decoder alone; 0.5 / 0.7 / 1:
 #: active diversity 0.61 / 0.72 / 0.92, masculine FD 87 / 111 / 167: docs/quality.md)
 VARIATION_TRANSFER = 0.7
+#: share of one of the style example's own instances (minus their mean,
+#: ``StyleModel.variations``) added to every sampled step of the style: the style's
+#: step-to-step variation, which neither decoder keeps (0 / 0.5 / 1: typical examples of
+#: exhausted walking FD 142-151 / 95-96 / 80-84, diversity 0.35 / 0.59 / 0.73; masculine
+#: FD 111 / 117 / 149: docs/quality.md)
+EXAMPLE_VARIATION = 0.75
 
 
 def mean_decodes(library: Library, primitive: str, style: str) -> Tuple[np.ndarray, np.ndarray]:
@@ -164,10 +170,27 @@ def decode_latents(library: Library, primitive: str, style: str, n: int, seed: i
     latent-pool steps ``idx`` (``sample_latents``). For a style whose pool is the neutral
     training steps, the share ``VARIATION_TRANSFER`` of each step is the neutral decode of
     the same training step (its posterior, ``neutral_noise`` times its spread), moved from
-    the neutral mean step onto the style's: the style's mean and the neutral variety."""
+    the neutral mean step onto the style's: the style's mean and the neutral variety; then
+    ``EXAMPLE_VARIATION`` times one of the example's instances (drawn from ``seed``) minus
+    their mean is added: the style's own step-to-step variety."""
     clips = _decode(library, primitive, style, n, seed, lat)
-    lam = float(VARIATION_TRANSFER)
-    if lam <= 0 or style == NEUTRAL or idx is None:
+    if style == NEUTRAL or idx is None:
+        return clips
+    clips = _transfer_variation(library, primitive, style, n, seed, clips, idx, neutral_noise,
+                                float(VARIATION_TRANSFER))
+    var = library.style_models[style].variations.get(primitive)
+    if var is not None and len(var) and EXAMPLE_VARIATION > 0:
+        j = np.random.default_rng((int(seed) ^ 0xE1) & 0x7FFFFFFFFFFFFFFF).integers(0, len(var), n)
+        clips = (clips + np.float32(EXAMPLE_VARIATION) * var[j]).astype(np.float32)
+    return clips
+
+
+def _transfer_variation(library: Library, primitive: str, style: str, n: int, seed: int,
+                        clips: np.ndarray, idx: np.ndarray, neutral_noise: float,
+                        lam: float) -> np.ndarray:
+    """``clips`` with the share ``lam`` replaced by the neutral decode of the same pool
+    steps moved onto the style's mean step (``decode_latents``)."""
+    if lam <= 0:
         return clips
     post_n = library.posterior(primitive, NEUTRAL)
     post_s = library.posterior(primitive, style)
@@ -287,9 +310,11 @@ def instance_geometry(library: Library, primitive: str, style: str = NEUTRAL
     def make():
         post = library.posterior(primitive, style)
         lat = post.shape[1] // 2
-        clips = decode_latents(library, primitive, style, len(post), 0,
-                               np.ascontiguousarray(post[:, :lat]), np.arange(len(post)),
-                               neutral_noise=0.0)
+        # judged by the style decoder's own decode of each pool step: the full mix (the
+        # neutral decode's turning included) filtered the neutral variety out again
+        # (active diversity 0.72 -> 0.39, docs/quality.md)
+        clips = _decode(library, primitive, style, len(post), 0,
+                        np.ascontiguousarray(post[:, :lat]))
         d = library.pool_durations(primitive, style)
         if d is None or len(d) != len(post):
             d = np.full(len(post), math.exp(library.duration_model(primitive, style).mean))

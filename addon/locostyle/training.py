@@ -686,11 +686,14 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
     convae = lib.convae()
     pool_durations: Dict[str, np.ndarray] = {}
     residuals: Dict[str, np.ndarray] = {}
+    variations: Dict[str, np.ndarray] = {}
     for k, p in enumerate(prims):
         if p in examples:
             raw = examples[p][0]
             rec = lib.denormalise(np.asarray(convae.reconstruct(lib.normalise(raw))))
             residuals[p] = (raw - rec).mean(axis=0).astype(np.float32)
+            if len(raw) > 1:
+                variations[p] = (raw - raw.mean(axis=0)).astype(np.float32)
         x = encode_clips(convae, lib.primitives[p].clips, st.threads)
         x_ex, d_ex = None, None
         if p in examples and st.style_example_share > 0:
@@ -739,7 +742,7 @@ def add_style(library_path, name: str, example_files: Sequence, alpha: Optional[
                              durations=timing, target_source=sources,
                              seconds=time.perf_counter() - t_start, history=histories,
                              posteriors=posteriors, pool_durations=pool_durations,
-                             residuals=residuals))
+                             residuals=residuals, variations=variations))
     lib.smoothing.pop(name, None)
     if st.calibrate_smoothing:
         _calibrate(lib, name, motions, action)
