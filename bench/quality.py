@@ -28,7 +28,8 @@ Usage::
 
 ``--train`` trains the neutral walk library on the shared ``normal`` walk files minus the
 held-out ones (every 8th file of the sorted list: 10 of 76), timed. ``--styles`` adds the
-six styles from ``dataset-2_walk_{style}_001.bvh`` (one file each) to a copy of the
+six styles from ``dataset-2_walk_{style}_001.bvh`` (one file each; ``--example-id ID`` takes
+another file of each style) to a copy of the
 library, timed, and measures each. Needs ../shared/mocap and ../shared/eval.
 """
 from __future__ import annotations
@@ -383,6 +384,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ladder", action="store_true")
     ap.add_argument("--neutral", action="store_true")
     ap.add_argument("--styles", nargs="*", default=None, help="styles to add and judge (all six if none named)")
+    ap.add_argument("--example-id", default="001",
+                    help="which file of each style is its one example: dataset-2_ACTION_STYLE_ID.bvh "
+                         "(default 001; the others check that nothing is tuned to those)")
     ap.add_argument("--blender", action="store_true", help="also the Blender bake rung (R7)")
     ap.add_argument("--path", action="store_true", help="also walks along a path (R6 path)")
     ap.add_argument("--walks", type=int, default=20)
@@ -434,7 +438,9 @@ def main(argv=None) -> int:
         shutil.copyfile(lib_path, styled)
         res["styles"] = {}
         for style in styles:
-            ex = MOCAP / f"dataset-2_{ACTION}_{style}_001.bvh"
+            ex = MOCAP / f"dataset-2_{ACTION}_{style}_{args.example_id}.bvh"
+            if not ex.is_file():
+                raise SystemExit(f"no example {ex} (--example-id {args.example_id})")
             t0 = time.perf_counter()
             slib = training.add_style(styled, style, [ex], action=ACTION)
             secs = time.perf_counter() - t0
