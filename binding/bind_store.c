@@ -1,9 +1,13 @@
 /* bind_store.c - Python binding of the tensor store (ls_store.h).
  *   store_save(path, entries, meta)   entries: sequence of (name, dtype, shape, buffer)
- *   store_load(path) -> (entries, meta)  entries: list of (name, dtype, shape, bytearray)
- * dtype is the ls_dtype code (1 float32, 2 int32, 3 uint8); locostyle/store.py
- * turns these into numpy arrays.  The GIL is released while the file is read
- * or written. */
+ *   store_load(path) -> (data, entries, meta)
+ *       data: a StoreData object whose (writable) buffer is the whole file as
+ *       read, the one copy of its bytes; entries: list of (name, dtype, shape,
+ *       offset, nbytes) into that buffer
+ * dtype is the ls_dtype code (1 float32, 2 int32, 3 uint8, 4 bfloat16,
+ * 5 float16); locostyle/store.py turns these into numpy views of the buffer
+ * (no per-tensor copy).  The GIL is released while the file is read or
+ * written. */
 #include "bind_util.h"
 #include "ls_store.h"
 
@@ -114,7 +118,61 @@ done:
     return result;
 }
 
-static PyObject *entry_tuple(const ls_tensor *e)
+/* The loaded store, kept alive by the numpy views of its buffer. */
+typedef struct store_data {
+    PyObject_HEAD
+    ls_store *store;
+    Py_ssize_t exports;
+} store_data;
+
+static void store_data_dealloc(PyObject *self)
+{
+    PyTypeObject *tp = Py_TYPE(self);
+    ls_store_free(((store_data *)self)->store);
+    ((store_data *)self)->store = NULL;
+    freefunc tp_free = (freefunc)PyType_GetSlot(tp, Py_tp_free);
+    tp_free(self);
+    Py_DECREF(tp);
+}
+
+static int store_data_getbuffer(PyObject *self, Py_buffer *view, int flags)
+{
+    store_data *d = (store_data *)self;
+    size_t size = 0;
+    void *p = ls_store_data_mut(d->store, &size);
+    if (!p) {
+        PyErr_SetString(PyExc_BufferError, "the store was not loaded");
+        view->obj = NULL;
+        return -1;
+    }
+    if (PyBuffer_FillInfo(view, self, p, (Py_ssize_t)size, 0, flags) < 0) return -1;
+    d->exports++;
+    return 0;
+}
+
+static void store_data_releasebuffer(PyObject *self, Py_buffer *view)
+{
+    (void)view;
+    ((store_data *)self)->exports--;
+}
+
+static PyType_Slot store_data_slots[] = {
+    {Py_tp_dealloc, (void *)store_data_dealloc},
+    {Py_bf_getbuffer, (void *)store_data_getbuffer},
+    {Py_bf_releasebuffer, (void *)store_data_releasebuffer},
+    {Py_tp_doc, (void *)"A loaded store file; its buffer is the file's bytes (tensors are views into it)."},
+    {0, NULL},
+};
+
+static PyType_Spec store_data_spec = {
+    "locostyle._native.StoreData",
+    sizeof(store_data),
+    0,
+    Py_TPFLAGS_DEFAULT | Py_TPFLAGS_DISALLOW_INSTANTIATION,
+    store_data_slots,
+};
+
+static PyObject *entry_tuple(const ls_tensor *e, const unsigned char *base)
 {
     PyObject *shape = PyTuple_New(e->ndim);
     if (!shape) return NULL;
@@ -126,12 +184,8 @@ static PyObject *entry_tuple(const ls_tensor *e)
         }
         PyTuple_SetItem(shape, d, v);
     }
-    PyObject *data = PyByteArray_FromStringAndSize((const char *)e->data, (Py_ssize_t)e->nbytes);
-    if (!data) {
-        Py_DECREF(shape);
-        return NULL;
-    }
-    return Py_BuildValue("(siNN)", e->name, e->dtype, shape, data);
+    Py_ssize_t offset = (Py_ssize_t)((const unsigned char *)e->data - base);
+    return Py_BuildValue("(siNnn)", e->name, e->dtype, shape, offset, (Py_ssize_t)e->nbytes);
 }
 
 static PyObject *py_store_load(PyObject *module, PyObject *args)
@@ -153,17 +207,32 @@ static PyObject *py_store_load(PyObject *module, PyObject *args)
     Py_END_ALLOW_THREADS
     Py_DECREF(path_bytes);
     if (rc) return ls_bind_raise(module, &err);
-    int n = ls_store_count(s);
-    PyObject *list = PyList_New(n);
-    if (!list) {
+    PyObject *tp = PyObject_GetAttrString(module, "StoreData");
+    if (!tp) {
         ls_store_free(s);
         return NULL;
     }
+    allocfunc alloc = (allocfunc)PyType_GetSlot((PyTypeObject *)tp, Py_tp_alloc);
+    store_data *data = (store_data *)alloc((PyTypeObject *)tp, 0);
+    Py_DECREF(tp);
+    if (!data) {
+        ls_store_free(s);
+        return NULL;
+    }
+    data->store = s; /* owned by data from here on */
+    data->exports = 0;
+    const unsigned char *base = ls_store_data(s, NULL);
+    int n = ls_store_count(s);
+    PyObject *list = PyList_New(n);
+    if (!list) {
+        Py_DECREF(data);
+        return NULL;
+    }
     for (int i = 0; i < n; i++) {
-        PyObject *item = entry_tuple(ls_store_entry(s, i));
+        PyObject *item = entry_tuple(ls_store_entry(s, i), base);
         if (!item) {
             Py_DECREF(list);
-            ls_store_free(s);
+            Py_DECREF(data);
             return NULL;
         }
         PyList_SetItem(list, i, item);
@@ -171,25 +240,32 @@ static PyObject *py_store_load(PyObject *module, PyObject *args)
     size_t ml;
     const char *meta = ls_store_metadata(s, &ml);
     PyObject *meta_str = PyUnicode_DecodeUTF8(meta, (Py_ssize_t)ml, "strict");
-    ls_store_free(s);
     if (!meta_str) {
         Py_DECREF(list);
+        Py_DECREF(data);
         return NULL;
     }
-    return Py_BuildValue("(NN)", list, meta_str);
+    return Py_BuildValue("(NNN)", (PyObject *)data, list, meta_str);
 }
 
 static PyMethodDef store_methods[] = {
     {"store_save", py_store_save, METH_VARARGS,
      "store_save(path, entries, meta): save [(name, dtype, shape, buffer)] and a str atomically."},
     {"store_load", py_store_load, METH_VARARGS,
-     "store_load(path) -> ([(name, dtype, shape, bytearray)], meta): read and validate a store file."},
+     "store_load(path) -> (data, [(name, dtype, shape, offset, nbytes)], meta): read and validate a store "
+     "file; the entries are byte ranges of data's buffer."},
     {NULL, NULL, 0, NULL},
 };
 
 int ls_bind_store(PyObject *module)
 {
     if (PyModule_AddFunctions(module, store_methods) < 0) return -1;
+    PyObject *tp = PyType_FromModuleAndSpec(module, &store_data_spec, NULL);
+    if (!tp) return -1;
+    if (PyModule_AddObject(module, "StoreData", tp) < 0) {
+        Py_DECREF(tp);
+        return -1;
+    }
     if (PyModule_AddIntConstant(module, "STORE_VERSION", LS_STORE_VERSION) < 0) return -1;
     return 0;
 }

@@ -130,7 +130,8 @@ def test_wrong_version_is_named(tmp_path):
     path = tmp_path / "v.lss"
     store.save(path, small_tensors(), {})
     data = bytearray(path.read_bytes())
-    assert data[:8] == b"LSSTORE\0" and struct.unpack_from("<I", data, 8)[0] == store.FORMAT_VERSION
+    # float32/int32/uint8 only: written as version 1, readable by older builds
+    assert data[:8] == b"LSSTORE\0" and struct.unpack_from("<I", data, 8)[0] == 1
     _patch_header(data, 8, "<I", 9)
     path.write_bytes(bytes(data))
     with pytest.raises(locostyle.ModelError, match="unsupported format version 9"):
@@ -213,3 +214,65 @@ def test_bad_names_and_non_json_metadata(tmp_path):
     with pytest.raises(locostyle.ModelError, match="not valid JSON"):
         store.load(tmp_path / "j.lss")
     assert json.loads(json.dumps({"ok": 1})) == {"ok": 1}
+
+
+def test_16bit_tensors_round_trip_as_version_2(tmp_path):
+    path = tmp_path / "half.lss"
+    rng = np.random.default_rng(3)
+    w = rng.standard_normal((7, 33)).astype(np.float32)
+    h = rng.standard_normal(100).astype(np.float16)
+    store.save(path, {"w": store.BFloat16(w), "h": h, "f": w}, {"k": 1})
+    assert struct.unpack_from("<I", path.read_bytes(), 8)[0] == 2 == store.FORMAT_VERSION
+    stored = {}
+    t, meta = store.load(path, stored=stored)
+    assert stored == {"w": ("bfloat16", w.size * 2), "h": ("float16", 200), "f": ("float32", w.size * 4)}
+    assert t["w"].dtype == np.float32 and t["w"].shape == w.shape
+    # bfloat16: 8 significant bits, rounded to nearest
+    np.testing.assert_allclose(t["w"], w, rtol=2.0 ** -8, atol=0)
+    assert not np.array_equal(t["w"], w)
+    np.testing.assert_array_equal(t["h"], h.astype(np.float32))
+    np.testing.assert_array_equal(t["f"], w)
+    raw, _ = store.load(path, widen=False)
+    assert raw["h"].dtype == np.float16 and raw["w"].dtype == np.uint16
+    np.testing.assert_array_equal(store.bf16_to_float32(raw["w"]), t["w"])
+
+
+def test_bf16_rounding_is_nearest_even():
+    x = np.array([1.0, 1.0 + 2.0 ** -8, 1.0 + 3 * 2.0 ** -8, -2.5, np.inf, 3e38], np.float32)
+    back = store.bf16_to_float32(store.float32_to_bf16(x))
+    # halfway cases go to the even neighbour: 1 + 2^-8 -> 1, 1 + 3 * 2^-8 -> 1 + 2^-6
+    np.testing.assert_array_equal(back[:5], [1.0, 1.0, 1.0 + 2.0 ** -6, -2.5, np.inf])
+    assert abs(back[5] - 3e38) / 3e38 < 2.0 ** -8
+    assert np.isnan(store.bf16_to_float32(store.float32_to_bf16(np.array([np.nan], np.float32))))[0]
+
+
+def test_loaded_tensors_are_views_of_one_buffer(tmp_path):
+    path = tmp_path / "views.lss"
+    store.save(path, {"a": np.arange(10, dtype=np.float32), "b": np.arange(5, dtype=np.int32)}, {})
+    t, _ = store.load(path)
+    def owner(arr):
+        b = arr
+        while isinstance(b, np.ndarray):
+            b = b.base
+        return b.obj if isinstance(b, memoryview) else b
+    base_a, base_b = owner(t["a"]), owner(t["b"])
+    assert base_a is base_b and type(base_a).__name__ == "StoreData"
+    t["a"][0] = 5.0   # writable, and only this tensor changes
+    assert t["a"][0] == 5.0 and t["b"][0] == 0
+    del t, base_a, base_b   # the buffer lives as long as its views, then is freed
+
+
+def test_large_store_loads_fast(tmp_path):
+    """Checksums no longer dominate loading (slice-by-8 CRC, each byte once):
+    100 MB in well under a second."""
+    import time
+    path = tmp_path / "big.lss"
+    big = np.random.default_rng(0).standard_normal(25_000_000).astype(np.float32)
+    store.save(path, {"big": big, "half": big[:1000].astype(np.float16)}, {})
+    best = 1e9
+    for _ in range(3):
+        t0 = time.perf_counter()
+        t, _ = store.load(path)
+        best = min(best, time.perf_counter() - t0)
+    np.testing.assert_array_equal(t["big"], big)
+    assert best < 0.5, f"100 MB store loaded in {best:.2f} s"

@@ -10,12 +10,19 @@ I/O problems (missing file, a folder, permissions, a full disk) raise
 
 Names are strings; a prefix such as ``"vae/leftStance/"`` namespaces the
 entries of one model inside a file holding many (see :func:`with_prefix`).
+
+16-bit storage: a ``numpy.float16`` array is stored as IEEE half, a float
+array wrapped in :class:`BFloat16` as bfloat16 (rounded to nearest even); such
+files are store format version 2 (files without them stay version 1, and both
+are read).  ``load`` widens both to float32 by default (the one copy of those
+tensors); every other tensor is a view into the one buffer the file was read
+into (no per-tensor copy).
 """
 from __future__ import annotations
 
 import json
 import os
-from typing import Any, Dict, Mapping, Tuple
+from typing import Any, Dict, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -24,15 +31,49 @@ from ._native import ModelError
 
 FORMAT_VERSION: int = _native.STORE_VERSION
 
-_DTYPE_CODES = {np.dtype(np.float32): 1, np.dtype(np.int32): 2, np.dtype(np.uint8): 3}
+_DTYPE_CODES = {np.dtype(np.float32): 1, np.dtype(np.int32): 2, np.dtype(np.uint8): 3,
+                np.dtype(np.float16): 5}
+BF16_CODE = 4
 _CODE_DTYPES = {code: dt for dt, code in _DTYPE_CODES.items()}
+_CODE_DTYPES[BF16_CODE] = np.dtype(np.uint16)   # the bits; widened by bf16_to_float32
+#: dtype names of the codes (as ``locostyle info`` prints them)
+DTYPE_NAMES = {1: "float32", 2: "int32", 3: "uint8", BF16_CODE: "bfloat16", 5: "float16"}
 
-__all__ = ["save", "load", "with_prefix", "FORMAT_VERSION", "ModelError"]
+__all__ = ["save", "load", "with_prefix", "BFloat16", "float32_to_bf16", "bf16_to_float32",
+           "FORMAT_VERSION", "ModelError"]
+
+
+class BFloat16:
+    """Marks a float array to be saved as bfloat16: ``save(path, {"w": BFloat16(w)})``."""
+
+    def __init__(self, array: Any):
+        self.array = np.ascontiguousarray(array, dtype=np.float32)
+
+
+def float32_to_bf16(x: Any) -> np.ndarray:
+    """The bfloat16 bits (uint16) of float32 values, rounded to nearest even (NaN stays NaN)."""
+    u = np.ascontiguousarray(x, dtype=np.float32).view(np.uint32)
+    rounded = ((u + (np.uint32(0x7FFF) + ((u >> np.uint32(16)) & np.uint32(1)))) >> np.uint32(16))
+    nan = (u & np.uint32(0x7FFFFFFF)) > np.uint32(0x7F800000)
+    out = rounded.astype(np.uint16)
+    if nan.any():
+        out[nan] = ((u[nan] >> np.uint32(16)) | np.uint32(0x40)).astype(np.uint16)
+    return out
+
+
+def bf16_to_float32(bits: np.ndarray) -> np.ndarray:
+    """float32 values of bfloat16 bits (exact: bfloat16 is float32's upper half)."""
+    out = np.zeros(np.shape(bits), dtype=np.uint32)
+    out |= np.asarray(bits, dtype=np.uint16)
+    out <<= np.uint32(16)
+    return out.view(np.float32)
 
 
 def _as_storable(name: str, value: Any) -> np.ndarray:
     """The C-contiguous float32/int32/uint8 array to write for one entry."""
     arr = np.asarray(value)
+    if arr.dtype == np.float16:
+        return np.ascontiguousarray(arr)
     if arr.dtype == np.bool_:
         arr = arr.astype(np.uint8)
     elif arr.dtype.kind == "f" and arr.dtype != np.float32:
@@ -43,7 +84,8 @@ def _as_storable(name: str, value: Any) -> np.ndarray:
             raise ValueError(f"tensor {name!r}: integer values do not fit in int32")
         arr = arr.astype(np.int32)
     if arr.dtype not in _DTYPE_CODES:
-        raise ValueError(f"tensor {name!r}: dtype {arr.dtype} cannot be stored (float32, int32 or uint8)")
+        raise ValueError(f"tensor {name!r}: dtype {arr.dtype} cannot be stored "
+                         "(float32, float16, bfloat16, int32 or uint8)")
     return arr if arr.flags.c_contiguous else arr.copy(order="C")  # keeps 0-d shapes
 
 
@@ -51,27 +93,46 @@ def save(path: "str | os.PathLike[str]", tensors: Mapping[str, Any], metadata: M
     """Write ``tensors`` (name -> array) and ``metadata`` (a JSON-serialisable
     dict) to ``path`` atomically.  Float arrays are stored as float32, integer
     arrays as int32 (uint8 and bool as uint8).  The previous file at ``path``
-    stays intact if anything fails."""
+    stays intact if anything fails.  ``numpy.float16`` arrays are stored as
+    float16, :class:`BFloat16` ones as bfloat16."""
     entries = []
     keep = []
     for name, value in tensors.items():
         if not isinstance(name, str):
             raise TypeError(f"tensor names must be str, got {type(name).__name__}")
-        arr = _as_storable(name, value)
+        if isinstance(value, BFloat16):
+            arr, code = float32_to_bf16(value.array), BF16_CODE
+        else:
+            arr = _as_storable(name, value)
+            code = _DTYPE_CODES[arr.dtype]
         keep.append(arr)
-        entries.append((name, _DTYPE_CODES[arr.dtype], arr.shape, arr.reshape(-1).view(np.uint8)))
+        entries.append((name, code, arr.shape, arr.reshape(-1).view(np.uint8)))
     meta = json.dumps(dict(metadata or {}), ensure_ascii=False, allow_nan=False, sort_keys=True)
     _native.store_save(os.fspath(path), entries, meta)
 
 
-def load(path: "str | os.PathLike[str]") -> Tuple[Dict[str, np.ndarray], Dict[str, Any]]:
-    """Read a store file: ``(tensors, metadata)``.  Each array is a writable
-    numpy array over its own single copy of the file's bytes."""
+def load(path: "str | os.PathLike[str]", widen: bool = True,
+         stored: Optional[Dict[str, Tuple[str, int]]] = None
+         ) -> Tuple[Dict[str, np.ndarray], Dict[str, Any]]:
+    """Read a store file: ``(tensors, metadata)``.  Every array is a writable
+    numpy view of the one buffer the file was read into (no per-tensor copy),
+    except the 16-bit ones with ``widen`` (the default): float16 and bfloat16
+    tensors are widened to float32 (their one copy).  Without ``widen`` they
+    are float16 arrays and uint16 arrays of bfloat16 bits.  ``stored``, when
+    given, is filled with ``name -> (dtype name, bytes in the file)``."""
     path = os.fspath(path)
-    entries, meta = _native.store_load(path)
+    data, entries, meta = _native.store_load(path)
     tensors: Dict[str, np.ndarray] = {}
-    for name, code, shape, data in entries:
-        tensors[name] = np.frombuffer(data, dtype=_CODE_DTYPES[code]).reshape(shape)
+    for name, code, shape, offset, nbytes in entries:
+        dt = _CODE_DTYPES[code]
+        arr = np.frombuffer(data, dtype=dt, count=nbytes // dt.itemsize, offset=offset).reshape(shape)
+        if widen and code == BF16_CODE:
+            arr = bf16_to_float32(arr)
+        elif widen and dt == np.float16:
+            arr = arr.astype(np.float32)
+        tensors[name] = arr
+        if stored is not None:
+            stored[name] = (DTYPE_NAMES[code], int(nbytes))
     try:
         metadata = json.loads(meta) if meta else {}
     except json.JSONDecodeError as exc:

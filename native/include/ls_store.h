@@ -1,12 +1,16 @@
 /* ls_store.h - versioned, checksummed, atomically saved files of named tensors.
  *
- * One file holds any number of named tensors (float32, int32 or uint8, up to
+ * One file holds any number of named tensors (float32, int32, uint8, bfloat16 or
+ * float16 (IEEE half), up to
  * LS_STORE_MAX_DIMS dimensions) plus one UTF-8 metadata blob (JSON by
  * convention; the store does not parse it).  Names are UTF-8 strings without
  * NUL, unique in a file; a prefix such as "vae/leftStance/" namespaces the
  * entries of one model inside a file that holds many (the style library).
  *
- * Layout (all integers little-endian; format version 1):
+ * Layout (all integers little-endian; format versions 1 and 2, the same layout:
+ * version 2 adds the 16-bit dtypes, and a file is written with the oldest
+ * version that holds its dtypes, so files without 16-bit tensors stay
+ * readable by builds that read version 1 only):
  *   header  72 bytes  magic "LSSTORE\0", u32 version, u32 n_entries,
  *                     u64 table_offset, u64 table_size, u64 meta_offset,
  *                     u64 meta_size, u64 file_size, u32 meta_crc,
@@ -41,16 +45,19 @@
 extern "C" {
 #endif
 
-#define LS_STORE_VERSION 1
+#define LS_STORE_VERSION 2              /* the newest version read and written */
 #define LS_STORE_MAX_DIMS 8
 #define LS_STORE_MAX_NAME 4096          /* bytes per entry name */
 #define LS_STORE_MAX_ENTRIES 1000000
 
-enum ls_dtype { LS_DTYPE_FLOAT32 = 1, LS_DTYPE_INT32 = 2, LS_DTYPE_UINT8 = 3 };
+/* bfloat16: the upper 16 bits of a float32; float16: IEEE 754 binary16.  The
+ * store keeps the bits; conversion is the caller's. */
+enum ls_dtype { LS_DTYPE_FLOAT32 = 1, LS_DTYPE_INT32 = 2, LS_DTYPE_UINT8 = 3, LS_DTYPE_BFLOAT16 = 4,
+                LS_DTYPE_FLOAT16 = 5 };
 
 /* Bytes per element of a dtype, or 0 for an unknown one. */
 size_t ls_dtype_size(int dtype);
-/* "float32", "int32", "uint8" or "unknown". */
+/* "float32", "int32", "uint8", "bfloat16", "float16" or "unknown". */
 const char *ls_dtype_name(int dtype);
 
 /* One named tensor.  For saving, fill name, dtype, ndim, shape and data
@@ -90,9 +97,17 @@ const ls_tensor *ls_store_find(const ls_store *s, const char *name);
 const char *ls_store_metadata(const ls_store *s, size_t *len);
 /* The format version the file was written with. */
 int ls_store_version(const ls_store *s);
+/* The whole file as read (one 64-byte aligned buffer that every entry's data
+ * points into) and its size: lets a binding hand out views instead of copies.
+ * The _mut form is for the owner of the store (the views may be written). */
+const void *ls_store_data(const ls_store *s, size_t *size);
+void *ls_store_data_mut(ls_store *s, size_t *size);
 
 /* CRC32 (zlib polynomial); start with crc = 0. */
 uint32_t ls_crc32(uint32_t crc, const void *data, size_t n);
+/* The CRC32 of A followed by B from crc1 = CRC(A), crc2 = CRC(B) and B's length
+ * (zlib's crc32_combine). */
+uint32_t ls_crc32_combine(uint32_t crc1, uint32_t crc2, uint64_t len2);
 
 #ifdef __cplusplus
 }

@@ -72,7 +72,7 @@ static void test_store_round_trip(void)
     CHECK(ls_store_load(path, &s, &err) == LS_OK);
     if (!s) return;
     CHECK(ls_store_count(s) == 4);
-    CHECK(ls_store_version(s) == LS_STORE_VERSION);
+    CHECK(ls_store_version(s) == 1); /* float32/int32/uint8 only: version 1 */
     const ls_tensor *w = ls_store_find(s, "convae/w");
     CHECK(w && w->dtype == LS_DTYPE_FLOAT32 && w->ndim == 2 && w->shape[0] == 2 && w->shape[1] == 3);
     CHECK(w && w->nbytes == 24 && memcmp(w->data, f_data, 24) == 0);
@@ -186,14 +186,96 @@ static void test_store_wrong_version(void)
     size_t n;
     unsigned char *b = read_file(path, &n);
     if (!b) { CHECK(0); return; }
-    b[8] = 2; /* version 2, header checksum recomputed so only the version is wrong */
+    b[8] = 3; /* version 3, header checksum recomputed so only the version is wrong */
     uint32_t c = ls_crc32(0, b, 68);
     for (int i = 0; i < 4; i++) b[68 + i] = (unsigned char)(c >> (8 * i));
     write_file(path, b, n);
     ls_store *s = NULL;
     CHECK(ls_store_load(path, &s, &err) == LS_ERR_FORMAT);
-    CHECK(strstr(err.message, "unsupported format version 2") != NULL);
+    CHECK(strstr(err.message, "unsupported format version 3 (this build reads versions 1 to 2)") != NULL);
     free(b);
+}
+
+/* Byte-wise CRC32, the reference the slice-by-8 loop must agree with. */
+static uint32_t crc_bytewise(uint32_t crc, const unsigned char *p, size_t n)
+{
+    crc = ~crc;
+    for (size_t i = 0; i < n; i++) {
+        crc ^= p[i];
+        for (int k = 0; k < 8; k++) crc = (crc & 1u) ? (crc >> 1) ^ 0xedb88320u : crc >> 1;
+    }
+    return ~crc;
+}
+
+static void test_store_crc32_slices_and_combine(void)
+{
+    enum { N = 4099 };
+    unsigned char *b = malloc(N);
+    if (!b) { CHECK(0); return; }
+    uint32_t x = 12345u;
+    for (int i = 0; i < N; i++) b[i] = (unsigned char)((x = x * 1103515245u + 12345u) >> 16);
+    int bad = 0, bad_combine = 0;
+    for (size_t len = 0; len < 80; len++) /* every remainder of the 8-byte steps, any alignment */
+        for (size_t start = 0; start < 9; start++)
+            if (ls_crc32(7u, b + start, len) != crc_bytewise(7u, b + start, len)) bad++;
+    CHECK(ls_crc32(0, b, N) == crc_bytewise(0, b, N));
+    for (size_t cut = 0; cut <= N; cut += 97) {
+        uint32_t whole = ls_crc32(0, b, N);
+        uint32_t c = ls_crc32_combine(ls_crc32(0, b, cut), ls_crc32(0, b + cut, N - cut), N - cut);
+        if (c != whole) bad_combine++;
+    }
+    CHECK(bad == 0);
+    CHECK(bad_combine == 0);
+    CHECK(ls_crc32_combine(0xdeadbeefu, 0, 0) == 0xdeadbeefu);
+    free(b);
+}
+
+/* 16-bit tensors: written as version 2 and read back bit for bit; a file
+ * without them stays version 1; a version 1 file cannot declare them. */
+static void test_store_16bit_dtypes_and_versions(void)
+{
+    ls_error err = {0};
+    const char *path = tmp_path("half.lss");
+    uint16_t h[5] = {0x3f80, 0xc000, 0x0000, 0x7f7f, 0x0001}; /* bf16 1, -2, 0, max, tiny */
+    uint16_t f[3] = {0x3c00, 0xbc00, 0x7bff};                 /* fp16 1, -1, 65504 */
+    ls_tensor t[3];
+    memset(t, 0, sizeof t);
+    t[0].name = "w/bf16"; t[0].dtype = LS_DTYPE_BFLOAT16; t[0].ndim = 1; t[0].shape[0] = 5; t[0].data = h;
+    t[1].name = "w/fp16"; t[1].dtype = LS_DTYPE_FLOAT16; t[1].ndim = 2; t[1].shape[0] = 1; t[1].shape[1] = 3; t[1].data = f;
+    t[2].name = "f32"; t[2].dtype = LS_DTYPE_FLOAT32; t[2].ndim = 1; t[2].shape[0] = 6; t[2].data = f_data;
+    CHECK(ls_store_save(path, t, 3, "{}", 2, NULL, NULL, &err) == LS_OK);
+    ls_store *s = NULL;
+    CHECK(ls_store_load(path, &s, &err) == LS_OK);
+    if (!s) return;
+    CHECK(ls_store_version(s) == 2);
+    const ls_tensor *a = ls_store_find(s, "w/bf16"), *b = ls_store_find(s, "w/fp16");
+    CHECK(a && a->dtype == LS_DTYPE_BFLOAT16 && a->nbytes == 10 && memcmp(a->data, h, 10) == 0);
+    CHECK(b && b->dtype == LS_DTYPE_FLOAT16 && b->nbytes == 6 && memcmp(b->data, f, 6) == 0);
+    size_t size = 0;
+    const unsigned char *buf = ls_store_data(s, &size);
+    CHECK(buf && (const unsigned char *)a->data > buf && (const unsigned char *)a->data + a->nbytes <= buf + size);
+    CHECK(strcmp(ls_dtype_name(LS_DTYPE_FLOAT16), "float16") == 0 && ls_dtype_size(LS_DTYPE_BFLOAT16) == 2);
+    ls_store_free(s);
+
+    /* the same file relabelled version 1 (header checksum fixed): the dtype is refused */
+    size_t n;
+    unsigned char *raw = read_file(path, &n);
+    if (!raw) { CHECK(0); return; }
+    raw[8] = 1;
+    uint32_t c = ls_crc32(0, raw, 68);
+    for (int i = 0; i < 4; i++) raw[68 + i] = (unsigned char)(c >> (8 * i));
+    write_file(path, raw, n);
+    s = NULL;
+    CHECK(ls_store_load(path, &s, &err) == LS_ERR_FORMAT);
+    CHECK(strstr(err.message, "entry 'w/bf16' has dtype bfloat16, which format version 1 does not have") != NULL);
+    free(raw);
+
+    /* float32 only: still written as version 1 */
+    CHECK(save_small(path, &err) == LS_OK);
+    s = NULL;
+    CHECK(ls_store_load(path, &s, &err) == LS_OK);
+    if (s) CHECK(ls_store_version(s) == 1);
+    ls_store_free(s);
 }
 
 static void test_store_huge_declared_sizes(void)
@@ -384,6 +466,8 @@ void tests_store(void)
     LS_TEST(test_store_flipped_bytes);
     LS_TEST(test_store_empty_dir_missing);
     LS_TEST(test_store_wrong_version);
+    LS_TEST(test_store_crc32_slices_and_combine);
+    LS_TEST(test_store_16bit_dtypes_and_versions);
     LS_TEST(test_store_huge_declared_sizes);
     LS_TEST(test_store_save_rejects_bad_input);
     LS_TEST(test_store_atomic_cancel_and_failure);
