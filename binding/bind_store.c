@@ -248,7 +248,46 @@ static PyObject *py_store_load(PyObject *module, PyObject *args)
     return Py_BuildValue("(NNN)", (PyObject *)data, list, meta_str);
 }
 
+/* store_convert(src, dtype, n, out, widen): out = float32 of the n 16-bit values
+ * of src (widen), or src's n float32 values rounded into the 16-bit out. */
+static PyObject *py_store_convert(PyObject *module, PyObject *args)
+{
+    PyObject *so, *oo;
+    int dtype, widen;
+    Py_ssize_t n;
+    if (!PyArg_ParseTuple(args, "OinOp", &so, &dtype, &n, &oo, &widen)) return NULL;
+    if (n < 0 || (dtype != LS_DTYPE_FLOAT16 && dtype != LS_DTYPE_BFLOAT16))
+        return PyErr_Format(PyExc_ValueError, "store_convert: dtype %d n %zd", dtype, n);
+    Py_buffer sv, ov;
+    if (PyObject_GetBuffer(so, &sv, PyBUF_SIMPLE) < 0) return NULL;
+    if (PyObject_GetBuffer(oo, &ov, PyBUF_WRITABLE) < 0) {
+        PyBuffer_Release(&sv);
+        return NULL;
+    }
+    Py_ssize_t src_need = n * (widen ? 2 : 4), out_need = n * (widen ? 4 : 2);
+    PyObject *result = NULL;
+    if (sv.len < src_need || ov.len < out_need) {
+        PyErr_Format(PyExc_ValueError, "store_convert: buffers of %zd and %zd bytes, need %zd and %zd", sv.len,
+                     ov.len, src_need, out_need);
+    } else {
+        ls_error err;
+        ls_error_clear(&err);
+        int rc;
+        Py_BEGIN_ALLOW_THREADS
+        rc = widen ? ls_store_widen((float *)ov.buf, sv.buf, dtype, (size_t)n, &err)
+                   : ls_store_narrow(ov.buf, dtype, (const float *)sv.buf, (size_t)n, &err);
+        Py_END_ALLOW_THREADS
+        if (rc) ls_bind_raise(module, &err);
+        else result = Py_NewRef(Py_None);
+    }
+    PyBuffer_Release(&sv);
+    PyBuffer_Release(&ov);
+    return result;
+}
+
 static PyMethodDef store_methods[] = {
+    {"store_convert", py_store_convert, METH_VARARGS,
+     "store_convert(src, dtype, n, out, widen): 16-bit floats <-> float32 (round to nearest even)."},
     {"store_save", py_store_save, METH_VARARGS,
      "store_save(path, entries, meta): save [(name, dtype, shape, buffer)] and a str atomically."},
     {"store_load", py_store_load, METH_VARARGS,

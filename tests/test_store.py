@@ -276,3 +276,24 @@ def test_large_store_loads_fast(tmp_path):
         best = min(best, time.perf_counter() - t0)
     np.testing.assert_array_equal(t["big"], big)
     assert best < 0.5, f"100 MB store loaded in {best:.2f} s"
+
+
+def test_16bit_conversions_agree_with_numpy_in_scalar_and_vector_code():
+    """float16 rounding in C (AVX-512 for blocks of 16, scalar for the rest) is numpy's,
+    bit for bit, on edge values (overflow, subnormals, halfway cases) and random ones."""
+    edge = np.array([0.0, -0.0, 65504, 65519.99, 65520, 1e5, -1e5, np.inf, -np.inf, 2 ** -24,
+                     2 ** -25, 2 ** -25 * 1.0001, 3 * 2 ** -26, 6.1e-5, 5.96e-8, 1 + 2 ** -11,
+                     1 + 3 * 2 ** -11, 2 ** -14 * (1 - 2 ** -12)], np.float32)
+    rng = np.random.default_rng(1)
+    rand = (rng.standard_normal(5000) * 10.0 ** rng.uniform(-9, 5, 5000)).astype(np.float32)
+    with np.errstate(over="ignore"):
+        for x in [edge, rand, np.tile(edge, 4)]:
+            ref = x.astype(np.float16).view(np.uint16)
+            assert np.array_equal(store.float32_to_float16(x).view(np.uint16), ref)
+            for v in x[:40]:   # one value at a time: the scalar code
+                one = np.array([v], np.float32)
+                assert store.float32_to_float16(one).view(np.uint16)[0] == one.astype(np.float16).view(np.uint16)[0], v
+    every = np.arange(65536, dtype=np.uint32).astype(np.uint16).view(np.float16)
+    wide, ref = store.float16_to_float32(every), every.astype(np.float32)
+    ok = np.isnan(ref) | (wide.view(np.uint32) == ref.view(np.uint32))
+    assert ok.all() and np.array_equal(np.isnan(wide), np.isnan(ref))

@@ -145,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="VAE products: auto (bf16 where the CPU has AVX512-BF16 and 1 thread), "
                         "fp32 or bf16 (default auto)")
     t.add_argument("--seed", type=_int, default=0, help="random seed (default 0)")
+    t.add_argument("--weights", choices=["fp16", "bf16", "fp32"], default="fp16",
+                   help="how the file stores the weights (float32 in memory either way; "
+                        "default fp16: half the size, the same motion within noise)")
     t.add_argument("--out", required=True, metavar="LIB", help="library file to write")
     t.add_argument("--quiet", action="store_true", help="no progress output")
 
@@ -193,9 +196,21 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--units", choices=["cm", "m", "mm"], default="cm", help="BVH units (default cm)")
     s.add_argument("--no-clean", action="store_true", help="skip the foot clean-up")
 
-    i = sub.add_parser("info", help="describe a library", description="Describe a style library.")
+    i = sub.add_parser("info", help="describe a library",
+                       description="Describe a style library: styles, networks, primitives, "
+                                   "and the bytes each part takes in the file.")
     i.add_argument("library", metavar="LIB")
     i.add_argument("--json", action="store_true", help="print JSON")
+
+    k = sub.add_parser("pack", help="rewrite a library in the current (lean) format",
+                       description="Rewrite a library (any version this LocoStyle reads) in the "
+                                   "current format: each style keeps only its sampling decoder "
+                                   "(composed with the conv decoder), weights stored as --weights. "
+                                   "The input is not changed.")
+    k.add_argument("library", metavar="LIB")
+    k.add_argument("--out", required=True, metavar="LIB", help="library file to write")
+    k.add_argument("--weights", choices=["fp16", "bf16", "fp32"], default="fp16",
+                   help="how the file stores the weights (default fp16)")
 
     g = sub.add_parser("segment", help="print the motion primitives found in a BVH file",
                        description="Segment a BVH file into motion primitives and print them.")
@@ -231,7 +246,8 @@ def cmd_train(args) -> int:
               "fast": training.TrainSettings.fast, "small": training.TrainSettings.small,
               "tiny": training.TrainSettings.tiny}[args.preset]
     st = preset()
-    changes = {"threads": args.threads, "seed": args.seed, "precision": args.precision}
+    changes = {"threads": args.threads, "seed": args.seed, "precision": args.precision,
+               "weights": args.weights}
     if args.epochs_ae:
         changes["epochs_ae"] = args.epochs_ae
     if args.epochs:
@@ -311,10 +327,31 @@ def cmd_sample(args) -> int:
     return 0
 
 
+def _mb(n: Optional[int]) -> str:
+    return "-" if n is None else f"{n / 1e6:.1f} MB"
+
+
+def cmd_pack(args) -> int:
+    from .library import Library
+    t0 = time.perf_counter()
+    lib = Library.load(args.library)
+    before, version = os.path.getsize(args.library), lib.version
+    lib.save(args.out, weights=args.weights)
+    sizes = Library.load(args.out).sizes()
+    styles = "".join(f", {k} {_mb(v)}" for k, v in sizes["styles"].items())
+    print(f"packed {args.library} ({_mb(before)}, library format {version}) -> {args.out}: "
+          f"{_mb(sizes['file'])} (neutral {_mb(sizes['neutral']['total'])}{styles}), "
+          f"weights {args.weights}, {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def cmd_info(args) -> int:
     from .library import Library
+    t0 = time.perf_counter()
     lib = Library.load(args.library)
+    load_s = time.perf_counter() - t0
     info = lib.info()
+    info["load_seconds"] = round(load_s, 4)
     if args.json:
         print(json.dumps(info, indent=2, default=str))
         return 0
@@ -326,7 +363,15 @@ def cmd_info(args) -> int:
           f"{c['kernel']}, window {c['window']}")
     print(f"  VAE: {v['input_dim']} -> {v['hidden']} -> {v['latent']}")
     print(f"  trained on {info['training_files']} files, frame time {info['frame_time']:.4f} s, "
-          f"file {os.path.getsize(args.library) / 1e6:.1f} MB")
+          f"file {os.path.getsize(args.library) / 1e6:.1f} MB (library format {info['version']}, "
+          f"weights {info['weights']}), loaded in {load_s:.2f} s")
+    sz = info["sizes"]
+    if sz:
+        n = sz["neutral"]
+        print(f"  sizes: neutral {_mb(n['total'])} (autoencoder {_mb(n['autoencoder'])}, VAEs "
+              f"{_mb(n['vae'])}, training clips {_mb(n['clips'])}, other {_mb(n['other'])})"
+              + "".join(f"; {k} {_mb(v)}" for k, v in sz["styles"].items()))
+        print("  stored as: " + ", ".join(f"{k} {_mb(v)}" for k, v in sorted(sz["dtypes"].items())))
     stages = {k: v for k, v in info["timings"].items() if isinstance(v, (int, float))}
     if stages:
         print("  training stages: " + ", ".join(f"{k} {v:.1f}" + ("" if k.endswith("loss") else " s")
@@ -410,7 +455,7 @@ def cmd_evaluate(args) -> int:
 
 
 COMMANDS = {"train": cmd_train, "add-style": cmd_add_style, "sample": cmd_sample,
-            "info": cmd_info, "segment": cmd_segment, "evaluate": cmd_evaluate}
+            "info": cmd_info, "pack": cmd_pack, "segment": cmd_segment, "evaluate": cmd_evaluate}
 
 
 def main(argv: Optional[List[str]] = None) -> int:

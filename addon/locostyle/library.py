@@ -7,12 +7,23 @@ Contents (a ``locostyle.store`` file, saved atomically):
 * per primitive (e.g. ``walk_leftStance``): the neutral VAE (``vae/<p>/params``), its
   normalised training clips (``clips/<p>``, (n, 60, 66), kept so styles can be added
   later without the original files) and its real durations (``durations/<p>``, seconds);
-* per style and primitive: the CVAE's decoder (``cvae/<style>/<p>/decoder``; sampling
-  needs only the decoder, and the paper's VAE is 8.2 M parameters, half of them in the
-  encoder) and the style's duration model; the style's example file names and how each primitive's target was
-  obtained (own instances or the whole-example fallback) live in the metadata;
+* per style and primitive only what sampling reads: the CVAE decoder's hidden layers
+  (``cvae/<style>/<p>/hidden``) and its linear output layer composed with the conv
+  decoder into one motion map (``cvae/<style>/<p>/motion``, (H + 1, window x channels):
+  the decoding of each hidden unit plus the offset row), so a step is
+  z -> tanh layers -> motion in one product (the paper's decoder output layer is
+  7,680 x 512, the motion map 512 x 3,960); the posterior pool, its durations and
+  the residual correction; the style's duration model; the style's example file names
+  and how each primitive's target was obtained (own instances or the whole-example
+  fallback) live in the metadata. (Format version 2 stored the whole decoder,
+  ``cvae/<style>/<p>/decoder``; such files still load and sample as before.)
 * the motion graph of every action, the skeleton (canonical joint names, parents and
   T-pose offsets in metres) and the training settings.
+
+Weights (the autoencoder, the VAEs, the clips and the styles' decoders) are stored as
+``Library.weights``: ``"fp16"`` (IEEE half, the default: evaluator figures within noise
+of float32, bench/RESULTS.md section library), ``"bf16"`` or ``"fp32"``; they are float32
+in memory (widened once at load). Everything else stays float32.
 
 ``Library.load`` validates the file (``locostyle.ModelError`` names the file and what
 is wrong); models are built lazily and cached.
@@ -22,7 +33,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -32,8 +43,13 @@ from ._native import ModelError
 from .graph import MotionGraph, short_name
 
 FORMAT = "locostyle-library"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
+#: library format versions this code reads (2: styles with whole decoders)
+READ_VERSIONS = (2, 3)
 NEUTRAL = "neutral"
+#: how weight tensors can be stored, and the default (chosen by measurement)
+WEIGHT_DTYPES = ("fp32", "fp16", "bf16")
+DEFAULT_WEIGHTS = "fp16"
 
 
 @dataclass
@@ -112,6 +128,83 @@ class StyleModel:
     #: reconstruction), un-normalised: the feature space's bias on this style, added to
     #: every decoded step of the style (``Library.residual``)
     residuals: Dict[str, np.ndarray] = field(default_factory=dict)
+    #: primitive -> the lean decoder sampling uses (``MotionDecoder``); a style read
+    #: from a version 2 file has ``decoders`` instead
+    motion: Dict[str, "MotionDecoder"] = field(default_factory=dict)
+
+
+@dataclass
+class MotionDecoder:
+    """A (C)VAE decoder composed with the conv decoder: latents z (n, latent) -> tanh
+    hidden layers (``hidden``: the decoder's layers but the last, ls_nn.h layout: per
+    layer W [out, in] then b [out]) -> ``motion`` (H + 1, window * channels): the conv
+    decoding of each column of the output layer, and in the last row the decoding of
+    its bias. Output: normalised motion windows, flattened (n, window * channels)."""
+    sizes: List[int]           # latent, reversed(hidden): the hidden layers' widths
+    hidden: np.ndarray         # float32 flat parameters of the hidden layers
+    motion: np.ndarray         # float32 (H + 1, window * channels)
+
+    def decode(self, z: np.ndarray) -> np.ndarray:
+        """(n, window * channels) float32 normalised motion of latents z (n, latent)."""
+        x = np.asarray(z, dtype=np.float32)
+        off = 0
+        for a, b in zip(self.sizes[:-1], self.sizes[1:]):
+            w = self.hidden[off:off + a * b].reshape(b, a)
+            off += a * b
+            x = np.tanh(x @ w.T + self.hidden[off:off + b])
+            off += b
+        return x @ self.motion[:-1] + self.motion[-1]
+
+    @classmethod
+    def compose(cls, vae_config: dict, decoder: np.ndarray, convae) -> "MotionDecoder":
+        """The lean decoder of a full decoder (the VAE parameters' tail,
+        ``vae_decoder_size``) on this conv autoencoder."""
+        dec = np.asarray(decoder, dtype=np.float32).reshape(-1)
+        sizes = [int(vae_config["latent"])] + [int(h) for h in reversed(vae_config["hidden"])]
+        d, h = int(vae_config["input_dim"]), sizes[-1]
+        n_out = d * h + d
+        w_out, b_out = dec[-n_out:-d].reshape(d, h), dec[-d:]
+        c = convae.config
+        maps = np.empty((h + 2, c["window"] // 2, c["filters"]), dtype=np.float32)
+        maps[:h] = w_out.T.reshape(h, c["window"] // 2, c["filters"])
+        maps[h] = b_out.reshape(c["window"] // 2, c["filters"])
+        maps[h + 1] = 0.0                      # the conv decoder's own bias
+        out = np.asarray(convae.decode(maps), dtype=np.float32).reshape(h + 2, -1)
+        motion = out[:h + 1].copy()
+        motion[:h] -= out[h + 1]
+        return cls(sizes, np.ascontiguousarray(dec[:-n_out]), np.ascontiguousarray(motion))
+
+
+def _round_weights(x: np.ndarray, weights: str) -> np.ndarray:
+    """float32 values as they read back after storing them as ``weights``."""
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    if weights == "fp16":
+        h = store.float32_to_float16(x)
+        return store.float16_to_float32(h) if np.isfinite(h).all() else x   # out of range: kept
+    if weights == "bf16":
+        return store.bf16_to_float32(store.float32_to_bf16(x))
+    return x
+
+
+def _stored_weights(x: np.ndarray, weights: str):
+    """What ``store.save`` writes for a weight tensor stored as ``weights`` (float32
+    where float16's range cannot hold it)."""
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    if weights == "fp16":
+        h = store.float32_to_float16(x)
+        return h if np.isfinite(h).all() else x
+    if weights == "bf16":
+        return store.BFloat16(x)
+    return x
+
+
+def _part_of(name: str) -> Tuple[str, str]:
+    """(part, item) of a tensor name for ``info``: ("neutral", "autoencoder"|"vae"|
+    "clips"|"other") or ("style", STYLE)."""
+    head = name.split("/", 1)[0]
+    if head == "cvae":
+        return "style", name.split("/")[1]
+    return "neutral", {"convae": "autoencoder", "vae": "vae", "clips": "clips"}.get(head, "other")
 
 
 class Library:
@@ -122,7 +215,7 @@ class Library:
                  graphs: Dict[str, MotionGraph], skeleton: Skeleton, frame_time: float,
                  settings: dict, styles: Optional[Dict[str, StyleModel]] = None,
                  training_files: Optional[List[str]] = None, timings: Optional[dict] = None,
-                 smoothing: Optional[Dict[str, float]] = None):
+                 smoothing: Optional[Dict[str, float]] = None, weights: str = DEFAULT_WEIGHTS):
         self.convae_config = dict(convae_config)
         self.convae_params = np.ascontiguousarray(convae_params, dtype=np.float32)
         self.norm_mean = np.asarray(norm_mean, dtype=np.float32)
@@ -139,7 +232,16 @@ class Library:
         #: style -> Gaussian smoothing (frames) of its generated frames, calibrated to
         #: the jerk of its real motion (locostyle.calibration); absent: the default
         self.smoothing: Dict[str, float] = dict(smoothing or {})
+        if weights not in WEIGHT_DTYPES:
+            raise ValueError(f"weights must be one of {WEIGHT_DTYPES}, got {weights!r}")
+        #: how save() stores the weight tensors ("fp16", "bf16" or "fp32")
+        self.weights = weights
+        #: tensor name -> (dtype, bytes) as read from the file (``info`` sizes)
+        self.stored: Dict[str, Tuple[str, int]] = {}
+        self.file_size: Optional[int] = None
         self.path: Optional[str] = None
+        #: the library format version of the file it was read from (FORMAT_VERSION when new)
+        self.version = FORMAT_VERSION
         self._convae = None
         #: models and values derived from the file's tensors, built once on first use
         #: (``derived``): (primitive, style) -> (C)VAE, (what, primitive, style) -> array
@@ -199,6 +301,9 @@ class Library:
             params = self.primitives[primitive].params
             if style != NEUTRAL:
                 decoders = self.style_models[style].decoders
+                if primitive not in decoders and primitive in self.style_models[style].motion:
+                    raise ValueError(f"style '{style}' keeps only its sampling decoder for "
+                                     f"'{primitive}' (a lean library): use motion_decoder()")
                 if primitive not in decoders:
                     raise ValueError(f"style '{style}' has no model for primitive '{primitive}'")
                 params = np.array(params, dtype=np.float32, copy=True)
@@ -206,6 +311,15 @@ class Library:
                 params[-n_dec:] = np.asarray(decoders[primitive]).reshape(-1)[-n_dec:]
             return make_vae(self.vae_config, params)
         return self.derived((primitive, style), make)
+
+    def motion_decoder(self, primitive: str, style: str = NEUTRAL) -> Optional[MotionDecoder]:
+        """The lean decoder (latents -> normalised motion) of a style's primitive, or None
+        where sampling goes through the (C)VAE and the conv decoder (neutral, and styles
+        read from a version 2 file)."""
+        if style == NEUTRAL:
+            return None
+        self.check_style(style)
+        return self.style_models[style].motion.get(primitive)
 
     def posterior(self, primitive: str, style: str = NEUTRAL) -> Optional[np.ndarray]:
         """(n, 2 * latent) posterior (mu | logvar) of the primitive's training clips under
@@ -264,8 +378,46 @@ class Library:
         """Add or replace a style (drops cached models of that style)."""
         if style.name == NEUTRAL:
             raise ValueError("'neutral' is the library's own style and cannot be replaced")
+        self.lean_style(style)
         self.style_models[style.name] = style
         self._derived = {k: v for k, v in self._derived.items() if k[-1] != style.name}
+
+    def lean_style(self, style: StyleModel) -> StyleModel:
+        """Turn a style's whole decoders into what the file keeps and sampling reads
+        (``MotionDecoder``s with weights rounded as ``self.weights`` stores them), in
+        place, so a style samples the same before and after a save and load."""
+        compose = composing_pays(self.vae_config, self.convae_config)
+        for prim, dec in list(style.decoders.items()):
+            if compose:
+                md = MotionDecoder.compose(self.vae_config, dec, self.convae())
+                style.motion[prim] = MotionDecoder(md.sizes, _round_weights(md.hidden, self.weights),
+                                                   _round_weights(md.motion, self.weights))
+                del style.decoders[prim]
+            else:
+                style.decoders[prim] = _round_weights(dec, self.weights)
+        self._derived = {k: v for k, v in self._derived.items() if k[-1] != style.name}
+        return style
+
+    def sizes(self) -> Optional[dict]:
+        """Bytes in the file per part, as read (None for a library not read from a
+        file): {"neutral": {"autoencoder", "vae", "clips", "other", "total"},
+        "styles": {name: bytes}, "total", "file", "dtypes": {dtype: bytes}}."""
+        if not self.stored:
+            return None
+        neutral = {"autoencoder": 0, "vae": 0, "clips": 0, "other": 0}
+        styles: Dict[str, int] = {}
+        dtypes: Dict[str, int] = {}
+        for name, (dtype, nbytes) in self.stored.items():
+            part, item = _part_of(name)
+            if part == "style":
+                styles[item] = styles.get(item, 0) + nbytes
+            else:
+                neutral[item] += nbytes
+            dtypes[dtype] = dtypes.get(dtype, 0) + nbytes
+        neutral["total"] = sum(neutral.values())
+        return {"neutral": neutral, "styles": dict(sorted(styles.items())),
+                "total": neutral["total"] + sum(styles.values()), "file": self.file_size,
+                "dtypes": dtypes}
 
     # -- info --------------------------------------------------------------------------
     def info(self) -> dict:
@@ -282,7 +434,8 @@ class Library:
             styles[name] = {"examples": list(s.examples), "alpha": s.alpha, "epochs": s.epochs,
                             "targets": dict(s.target_source), "seconds": round(s.seconds, 2),
                             "smoothing": self.smoothing.get(name)}
-        return {"path": self.path, "format": FORMAT, "version": FORMAT_VERSION,
+        return {"path": self.path, "format": FORMAT, "version": self.version,
+                "weights": self.weights, "sizes": self.sizes(),
                 "styles": self.styles, "actions": self.actions,
                 "graphs": {a: g.to_dict() for a, g in self.graphs.items()},
                 "primitives": prims, "style_details": styles,
@@ -292,25 +445,40 @@ class Library:
                 "settings": dict(self.settings)}
 
     # -- files -------------------------------------------------------------------------
-    def save(self, path) -> None:
-        """Write the library atomically (the previous file stays intact on failure)."""
-        tensors = {"convae/params": self.convae_params, "norm/mean": self.norm_mean,
+    def save(self, path, weights: Optional[str] = None) -> None:
+        """Write the library atomically (the previous file stays intact on failure), its
+        weights stored as ``weights`` (default ``self.weights``, which it then becomes);
+        styles are written as their lean decoders (``lean_style``)."""
+        weights = self.weights if weights is None else weights
+        if weights not in WEIGHT_DTYPES:
+            raise ValueError(f"weights must be one of {WEIGHT_DTYPES}, got {weights!r}")
+        self.weights = weights
+        wt = lambda x: _stored_weights(x, weights)  # noqa: E731
+        tensors = {"convae/params": wt(self.convae_params), "norm/mean": self.norm_mean,
                    "norm/std": self.norm_std, "skeleton/offsets": self.skeleton.offsets,
                    "skeleton/parents": np.asarray(self.skeleton.parents, dtype=np.int32)}
         prim_meta = {}
         for name, p in self.primitives.items():
-            tensors[f"vae/{name}/params"] = p.params
-            tensors[f"clips/{name}"] = p.clips
+            tensors[f"vae/{name}/params"] = wt(p.params)
+            tensors[f"clips/{name}"] = wt(p.clips)
             tensors[f"durations/{name}"] = np.asarray(p.durations, dtype=np.float32)
             prim_meta[name] = {"duration": p.duration.to_dict(),
                                "history": [float(x) for x in p.history[-400:]]}
         style_meta = {}
         n_dec = vae_decoder_size(self.vae_config)
         for sname, s in self.style_models.items():
-            for prim, dec in s.decoders.items():
-                # sampling needs only the decoder (the parameters' tail); the encoder of a
-                # CVAE is the neutral one's
-                tensors[f"cvae/{sname}/{prim}/decoder"] = np.asarray(dec).reshape(-1)[-n_dec:]
+            motion = dict(s.motion)
+            compose = composing_pays(self.vae_config, self.convae_config)
+            for prim, dec in s.decoders.items():   # e.g. a style read from a version 2 file
+                if compose:
+                    motion[prim] = MotionDecoder.compose(self.vae_config, dec, self.convae())
+                else:   # small networks: the whole decoder is smaller than the motion map
+                    tensors[f"cvae/{sname}/{prim}/decoder"] = wt(np.asarray(dec).reshape(-1)[-n_dec:])
+            for prim, md in motion.items():
+                # sampling needs only the decoder, composed with the conv decoder; the
+                # encoder of a CVAE is the neutral one's
+                tensors[f"cvae/{sname}/{prim}/hidden"] = wt(md.hidden)
+                tensors[f"cvae/{sname}/{prim}/motion"] = wt(md.motion)
             for prim, post in s.posteriors.items():
                 tensors[f"cvae/{sname}/{prim}/posterior"] = np.asarray(post, dtype=np.float32)
             for prim, d in s.pool_durations.items():
@@ -319,12 +487,13 @@ class Library:
                 tensors[f"cvae/{sname}/{prim}/residual"] = np.asarray(r, dtype=np.float32)
             style_meta[sname] = {"examples": list(s.examples), "alpha": float(s.alpha),
                                  "epochs": int(s.epochs), "seconds": float(s.seconds),
-                                 "primitives": sorted(s.decoders),
+                                 "primitives": sorted(set(s.decoders) | set(s.motion)),
                                  "durations": {k: v.to_dict() for k, v in s.durations.items()},
                                  "target_source": dict(s.target_source),
                                  "history": {k: [float(x) for x in v[-400:]]
                                              for k, v in s.history.items()}}
         meta = {"format": FORMAT, "version": FORMAT_VERSION, "created": time.time(),
+                "weights": weights,
                 "convae": self.convae_config, "vae": self.vae_config,
                 "primitives": prim_meta, "styles": style_meta,
                 "graphs": {a: g.to_dict() for a, g in self.graphs.items()},
@@ -334,6 +503,7 @@ class Library:
                 "smoothing": {k: float(v) for k, v in self.smoothing.items()}}
         store.save(os.fspath(path), tensors, meta)
         self.path = os.fspath(path)
+        self.version = FORMAT_VERSION
 
     @classmethod
     def load(cls, path) -> "Library":
@@ -341,7 +511,8 @@ class Library:
         path = os.fspath(path)
         if not os.path.exists(path):
             raise FileNotFoundError(f"style library '{path}' does not exist")
-        tensors, meta = store.load(path)
+        stored: Dict[str, Tuple[str, int]] = {}
+        tensors, meta = store.load(path, stored=stored)
 
         def need(name):
             if name not in tensors:
@@ -351,9 +522,14 @@ class Library:
         if meta.get("format") != FORMAT:
             raise ModelError(f"'{path}': not a LocoStyle style library (format "
                              f"{meta.get('format')!r}, expected {FORMAT!r})")
-        if meta.get("version") != FORMAT_VERSION:
-            raise ModelError(f"'{path}': library format version {meta.get('version')}, this "
-                             f"LocoStyle reads version {FORMAT_VERSION}")
+        version = meta.get("version")
+        if version not in READ_VERSIONS:
+            raise ModelError(f"'{path}': library format version {version}, this "
+                             f"LocoStyle reads versions {READ_VERSIONS[0]} to {READ_VERSIONS[-1]}")
+        weights = meta.get("weights", "fp32")
+        if weights not in WEIGHT_DTYPES:
+            raise ModelError(f"'{path}': malformed style library metadata (weights {weights!r}, "
+                             f"expected one of {', '.join(WEIGHT_DTYPES)})")
         def typed(value, kind, what):
             """value when it is a kind (a JSON object / list / string), else ModelError."""
             if not isinstance(value, kind):
@@ -378,6 +554,35 @@ class Library:
                                                      f"primitive '{name}' history")])
             styles = {}
             n_dec = vae_decoder_size(meta["vae"])
+
+            dec_sizes = [int(meta["vae"]["latent"])] + [int(h) for h in reversed(meta["vae"]["hidden"])]
+            n_hidden = sum(a * b + b for a, b in zip(dec_sizes[:-1], dec_sizes[1:]))
+            motion_shape = (dec_sizes[-1] + 1, int(meta["convae"]["window"]) * int(meta["convae"]["channels"]))
+
+            def style_motion(sname, prim_names):
+                """The lean decoders of a version 3 style, checked."""
+                out = {}
+                for prim in prim_names:
+                    hid = tensors.get(f"cvae/{sname}/{prim}/hidden")
+                    mot = tensors.get(f"cvae/{sname}/{prim}/motion")
+                    if hid is None and mot is None and f"cvae/{sname}/{prim}/decoder" in tensors:
+                        continue   # a whole decoder (version 2, or small networks)
+                    if prim not in prims:
+                        raise ModelError(f"'{path}': style '{sname}' has a model for unknown "
+                                         f"primitive '{prim}'")
+                    for what, t, shape in (("hidden", hid, (n_hidden,)), ("motion", mot, motion_shape)):
+                        if t is None:
+                            raise ModelError(f"'{path}': not a complete style library (missing "
+                                             f"tensor 'cvae/{sname}/{prim}/{what}')")
+                        if t.dtype != np.float32 or tuple(t.reshape(-1).shape if what == "hidden"
+                                                          else t.shape) != shape:
+                            raise ModelError(f"'{path}': style '{sname}', primitive '{prim}': "
+                                             f"{what} tensor of shape {t.shape}, expected {shape}")
+                        if not np.isfinite(t).all():
+                            raise ModelError(f"'{path}': style '{sname}', primitive '{prim}': "
+                                             f"{what} tensor contains NaN or infinite values")
+                    out[prim] = MotionDecoder(dec_sizes, hid.reshape(-1), mot)
+                return out
 
             def style_decoder(sname, prim):
                 dec = need(f"cvae/{sname}/{prim}/decoder")
@@ -436,7 +641,10 @@ class Library:
                                                          f"style '{sname}' examples")],
                     alpha=float(sm["alpha"]),
                     epochs=int(sm["epochs"]),
-                    decoders={p: style_decoder(sname, p) for p in sm["primitives"]},
+                    decoders={p: style_decoder(sname, p) for p in sm["primitives"]
+                              if f"cvae/{sname}/{p}/hidden" not in tensors
+                              and f"cvae/{sname}/{p}/motion" not in tensors},
+                    motion=style_motion(sname, sm["primitives"]),
                     durations={k: DurationModel.from_dict(v) for k, v in sm["durations"].items()},
                     target_source=dict(typed(sm.get("target_source", {}), dict,
                                              f"style '{sname}' target_source")),
@@ -465,7 +673,8 @@ class Library:
                       vae_config=meta["vae"], primitives=prims, graphs=graphs, skeleton=skel,
                       frame_time=float(meta["frame_time"]), settings=meta.get("settings", {}),
                       styles=styles, training_files=meta.get("training_files", []),
-                      timings=meta.get("timings", {}), smoothing=smoothing_of(meta))
+                      timings=meta.get("timings", {}), smoothing=smoothing_of(meta),
+                      weights=weights)
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             if isinstance(exc, ModelError):
                 raise
@@ -480,7 +689,17 @@ class Library:
             raise ModelError(f"'{path}': normalisation statistics have shape {lib.norm_mean.shape}, "
                              f"expected ({channels},)")
         lib.path = path
+        lib.version = version
+        lib.stored = stored
+        lib.file_size = os.path.getsize(path)
         return lib
+
+
+def composing_pays(vae_config: dict, convae_config: dict) -> bool:
+    """Whether a style's decoder is kept as a ``MotionDecoder``: when the motion map
+    (window x channels per hidden unit) is smaller than the output layer it replaces
+    (input_dim per hidden unit); the paper's sizes: 3,960 < 7,680."""
+    return int(convae_config["window"]) * int(convae_config["channels"]) < int(vae_config["input_dim"])
 
 
 def _set_params(model, params: np.ndarray, what: str) -> None:

@@ -40,6 +40,7 @@ _CODE_DTYPES[BF16_CODE] = np.dtype(np.uint16)   # the bits; widened by bf16_to_f
 DTYPE_NAMES = {1: "float32", 2: "int32", 3: "uint8", BF16_CODE: "bfloat16", 5: "float16"}
 
 __all__ = ["save", "load", "with_prefix", "BFloat16", "float32_to_bf16", "bf16_to_float32",
+           "float32_to_float16", "float16_to_float32",
            "FORMAT_VERSION", "ModelError"]
 
 
@@ -50,23 +51,41 @@ class BFloat16:
         self.array = np.ascontiguousarray(array, dtype=np.float32)
 
 
+def _narrow(x: Any, code: int) -> np.ndarray:
+    """float32 values rounded to nearest even as float16 / bfloat16 bits (in C)."""
+    src = np.ascontiguousarray(x, dtype=np.float32)
+    out = np.empty(src.shape, dtype=np.float16 if code == 5 else np.uint16)
+    _native.store_convert(src.reshape(-1), code, src.size, out.reshape(-1), False)
+    return out
+
+
+def _widen(bits: np.ndarray, code: int) -> np.ndarray:
+    """float32 values of float16 / bfloat16 bits (exact; in C)."""
+    src = np.ascontiguousarray(bits)
+    out = np.empty(src.shape, dtype=np.float32)
+    _native.store_convert(src.reshape(-1), code, src.size, out.reshape(-1), True)
+    return out
+
+
 def float32_to_bf16(x: Any) -> np.ndarray:
     """The bfloat16 bits (uint16) of float32 values, rounded to nearest even (NaN stays NaN)."""
-    u = np.ascontiguousarray(x, dtype=np.float32).view(np.uint32)
-    rounded = ((u + (np.uint32(0x7FFF) + ((u >> np.uint32(16)) & np.uint32(1)))) >> np.uint32(16))
-    nan = (u & np.uint32(0x7FFFFFFF)) > np.uint32(0x7F800000)
-    out = rounded.astype(np.uint16)
-    if nan.any():
-        out[nan] = ((u[nan] >> np.uint32(16)) | np.uint32(0x40)).astype(np.uint16)
-    return out
+    return _narrow(x, BF16_CODE)
 
 
 def bf16_to_float32(bits: np.ndarray) -> np.ndarray:
     """float32 values of bfloat16 bits (exact: bfloat16 is float32's upper half)."""
-    out = np.zeros(np.shape(bits), dtype=np.uint32)
-    out |= np.asarray(bits, dtype=np.uint16)
-    out <<= np.uint32(16)
-    return out.view(np.float32)
+    return _widen(np.asarray(bits, dtype=np.uint16), BF16_CODE)
+
+
+def float32_to_float16(x: Any) -> np.ndarray:
+    """float16 of float32 values, rounded to nearest even (beyond 65504: infinity),
+    as ``numpy.astype`` does, only faster."""
+    return _narrow(x, 5)
+
+
+def float16_to_float32(h: np.ndarray) -> np.ndarray:
+    """float32 values of float16 ones (exact)."""
+    return _widen(np.asarray(h, dtype=np.float16), 5)
 
 
 def _as_storable(name: str, value: Any) -> np.ndarray:
@@ -126,10 +145,8 @@ def load(path: "str | os.PathLike[str]", widen: bool = True,
     for name, code, shape, offset, nbytes in entries:
         dt = _CODE_DTYPES[code]
         arr = np.frombuffer(data, dtype=dt, count=nbytes // dt.itemsize, offset=offset).reshape(shape)
-        if widen and code == BF16_CODE:
-            arr = bf16_to_float32(arr)
-        elif widen and dt == np.float16:
-            arr = arr.astype(np.float32)
+        if widen and code in (BF16_CODE, 5):
+            arr = _widen(arr, code)
         tensors[name] = arr
         if stored is not None:
             stored[name] = (DTYPE_NAMES[code], int(nbytes))

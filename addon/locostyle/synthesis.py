@@ -135,14 +135,21 @@ def sample_latents(library: Library, primitive: str, style: str, n: int,
 
 def _decode(library: Library, primitive: str, style: str, n: int, seed: int,
             lat: Optional[np.ndarray]) -> np.ndarray:
-    vae = library.vae(primitive, style)
-    if lat is None:
-        x = np.asarray(vae.sample(int(n), seed), dtype=np.float32)
-    else:
-        x = np.asarray(vae.decode(lat), dtype=np.float32)
     c = library.convae_config
-    y = np.ascontiguousarray(x.reshape(n, c["window"] // 2, c["filters"]))
-    clips = np.asarray(library.convae().decode(y), dtype=np.float32).reshape(n, c["window"], c["channels"])
+    lean = library.motion_decoder(primitive, style)
+    if lean is not None:   # a style of a lean library: z -> motion in one composed map
+        if lat is None:    # the prior, drawn here from the seed
+            lat = np.random.default_rng(int(seed) & 0x7FFFFFFFFFFFFFFF).standard_normal(
+                (int(n), lean.sizes[0])).astype(np.float32)
+        clips = lean.decode(lat).reshape(n, c["window"], c["channels"])
+    else:
+        vae = library.vae(primitive, style)
+        if lat is None:
+            x = np.asarray(vae.sample(int(n), seed), dtype=np.float32)
+        else:
+            x = np.asarray(vae.decode(lat), dtype=np.float32)
+        y = np.ascontiguousarray(x.reshape(n, c["window"] // 2, c["filters"]))
+        clips = np.asarray(library.convae().decode(y), dtype=np.float32).reshape(n, c["window"], c["channels"])
     clips = library.denormalise(clips)
     if RESIDUAL:
         res = library.residual(primitive, style)

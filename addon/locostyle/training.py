@@ -100,6 +100,9 @@ class TrainSettings:
     #: the (C)VAEs' products: "auto" (bf16 where the CPU has AVX512-BF16 and threads == 1),
     #: "fp32" or "bf16"; see locostyle.nn.VAE.train
     precision: str = "auto"
+    #: how the library file stores its weights: "fp16" (default), "bf16" or "fp32"
+    #: (locostyle.library.Library.weights)
+    weights: str = "fp16"
 
     @classmethod
     def paper(cls, **overrides) -> "TrainSettings":
@@ -498,7 +501,7 @@ def train_library(files: Sequence, out_path, action: str = "walk",
         norm_mean=mean, norm_std=std, vae_config=vae_config, primitives=primitives,
         graphs={action: graph}, skeleton=default_skeleton(rest_offsets(sample_pos)),
         frame_time=frame_time, settings=st.to_dict(),
-        training_files=[os.path.basename(m.path) for m in motions])
+        training_files=[os.path.basename(m.path) for m in motions], weights=st.weights)
     lib._convae = convae
     if st.calibrate_smoothing:
         prog.timings["smoothing"] = _calibrate(lib, NEUTRAL, motions, action)

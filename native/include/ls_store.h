@@ -103,6 +103,13 @@ int ls_store_version(const ls_store *s);
 const void *ls_store_data(const ls_store *s, size_t *size);
 void *ls_store_data_mut(ls_store *s, size_t *size);
 
+/* dst[i] = the float32 value of src[i], a float16 or bfloat16 tensor of n
+ * values (exact: both are subsets of float32). */
+int ls_store_widen(float *dst, const void *src, int dtype, size_t n, ls_error *err);
+/* dst[i] = src[i] rounded to nearest even as float16 or bfloat16 (NaN stays
+ * NaN; float16 overflows to infinity: callers keep such tensors float32). */
+int ls_store_narrow(void *dst, int dtype, const float *src, size_t n, ls_error *err);
+
 /* CRC32 (zlib polynomial); start with crc = 0. */
 uint32_t ls_crc32(uint32_t crc, const void *data, size_t n);
 /* The CRC32 of A followed by B from crc1 = CRC(A), crc2 = CRC(B) and B's length

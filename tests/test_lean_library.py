@@ -1,0 +1,117 @@
+"""Lean library files: 16-bit weights, styles kept as their sampling decoders, old files."""
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import locostyle
+from locostyle import nn, store, synthesis
+from locostyle.library import Library, MotionDecoder, composing_pays, vae_decoder_size
+
+DATA = Path(__file__).resolve().parent / "data"
+OLD = DATA / "library_store_v1.lib"
+
+
+def test_a_file_of_the_previous_format_loads_and_samples_as_before():
+    """tests/data/library_store_v1.lib was written by the code before lean libraries
+    (store format 1, library format 2, float32, whole style decoders); its samples were
+    saved beside it by that code."""
+    raw = OLD.read_bytes()
+    assert int.from_bytes(raw[8:12], "little") == 1
+    lib = Library.load(OLD)
+    assert lib.version == 2 and lib.weights == "fp32" and lib.styles == ["neutral", "proud"]
+    expected = np.load(DATA / "library_store_v1_expected.npz")
+    for style in lib.styles:
+        clips, dur = synthesis.sample_steps(lib, "walk_leftStance", style, 3, seed=7)
+        np.testing.assert_array_equal(clips, expected[style + "_clips"])
+        np.testing.assert_array_equal(dur, expected[style + "_dur"])
+    g = synthesis.generate_motion(lib, style="proud", steps=4, seed=3)
+    np.testing.assert_array_equal(g.positions, expected["proud_positions"])
+
+
+@pytest.mark.parametrize("weights,tol", [("fp32", 1e-6), ("fp16", 2e-3), ("bf16", 2e-2)])
+def test_repacked_old_file_samples_within_the_weights_rounding(tmp_path, weights, tol):
+    lib = Library.load(OLD)
+    out = tmp_path / f"lean_{weights}.lib"
+    lib.save(out, weights=weights)
+    lean = Library.load(out)
+    assert lean.version == 3 and lean.weights == weights
+    expected = np.load(DATA / "library_store_v1_expected.npz")
+    for style in lean.styles:
+        clips, _ = synthesis.sample_steps(lean, "walk_leftStance", style, 3, seed=7)
+        ref = expected[style + "_clips"]
+        err = np.abs(clips - ref).max() / np.abs(ref).max()
+        assert err < tol, (style, err)
+    sizes = lean.sizes()
+    dtype = {"fp32": "float32", "fp16": "float16", "bf16": "bfloat16"}[weights]
+    assert sizes["dtypes"][dtype] > 0.8 * sizes["total"]   # all but posteriors, norms, skeleton
+    assert sizes["file"] == os.path.getsize(out)
+    assert sizes["total"] == sizes["neutral"]["total"] + sum(sizes["styles"].values())
+    if weights != "fp32":   # 16-bit weights: about half the float32 file
+        full = Library.load(OLD).sizes()["total"]
+        assert 0.45 < sizes["total"] / full < 0.6
+
+
+def test_motion_decoder_equals_vae_then_conv_decoder():
+    """The composed decoder (what a lean style keeps at the paper's proportions: window x
+    channels < input_dim) gives the motion of the whole decoder and the conv decoder."""
+    ae = nn.ConvAE(channels=66, filters=160, kernel=5, window=60, dropout=0.1, seed=1)
+    vae = nn.VAE(input_dim=30 * 160, hidden=(48, 24), latent=6, seed=2)
+    cfg = vae.config
+    assert composing_pays(cfg, ae.config)
+    md = MotionDecoder.compose(cfg, vae.params[-vae_decoder_size(cfg):], ae)
+    assert md.motion.shape == (49, 60 * 66) and md.hidden.size == 6 * 24 + 24 + 24 * 48 + 48
+    z = np.random.default_rng(0).standard_normal((7, 6)).astype(np.float32)
+    direct = ae.decode(vae.decode(z).reshape(7, 30, 160)).reshape(7, -1)
+    lean = md.decode(z)
+    assert np.abs(lean - direct).max() < 1e-4 * np.abs(direct).max()
+    # a different decoder gives a different motion (the check can fail)
+    other = MotionDecoder.compose(cfg, nn.VAE(30 * 160, (48, 24), 6, seed=3).params[-vae_decoder_size(cfg):], ae)
+    assert np.abs(other.decode(z) - direct).max() > 1e-2 * np.abs(direct).max()
+
+
+def test_damaged_lean_style_tensors_are_named(tmp_path):
+    lib = Library.load(OLD)
+    path = tmp_path / "lean.lib"
+    lib.save(path, weights="fp16")
+    tensors, meta = store.load(path, widen=False)
+    tensors = {k: (store.BFloat16(store.bf16_to_float32(v)) if v.dtype == np.uint16 else v)
+               for k, v in tensors.items()}
+    # a style tensor with the wrong shape
+    name = "cvae/proud/walk_leftStance/decoder"
+    bad = dict(tensors)
+    bad[name] = tensors[name][:-3]
+    store.save(path, bad, meta)
+    with pytest.raises(locostyle.ModelError, match=f"'{path}': style 'proud', primitive "
+                                                   "'walk_leftStance': decoder of"):
+        Library.load(path)
+    # a lean (motion) decoder missing one of its two tensors
+    bad = {k: v for k, v in tensors.items() if k != name}
+    bad["cvae/proud/walk_leftStance/hidden"] = np.zeros(4 * 16 + 16 + 16 * 32 + 32, np.float32)
+    store.save(path, bad, meta)
+    with pytest.raises(locostyle.ModelError, match="missing tensor 'cvae/proud/walk_leftStance/motion'"):
+        Library.load(path)
+    # an unknown weights setting in the metadata
+    store.save(path, tensors, dict(meta, weights="fp8"))
+    with pytest.raises(locostyle.ModelError, match="weights 'fp8'"):
+        Library.load(path)
+    # a library from a newer LocoStyle
+    store.save(path, tensors, dict(meta, version=4))
+    with pytest.raises(locostyle.ModelError, match="library format version 4, this LocoStyle reads versions 2 to 3"):
+        Library.load(path)
+
+
+def test_info_shows_sizes_per_part(tmp_path, capsys):
+    from locostyle import cli
+    out = tmp_path / "lean.lib"
+    assert cli.main(["pack", str(OLD), "--out", str(out), "--weights", "bf16"]) == 0
+    assert "library format 2" in capsys.readouterr().out
+    assert cli.main(["info", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "weights bf16" in text and "sizes: neutral" in text and "proud" in text
+    assert "bfloat16" in text
+    assert cli.main(["info", str(out), "--json"]) == 0
+    import json
+    info = json.loads(capsys.readouterr().out)
+    assert info["sizes"]["styles"]["proud"] > 0 and info["version"] == 3
