@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "addon"))
 
-from locostyle import nn  # noqa: E402
+from locostyle import nn, precision  # noqa: E402
 
 WINDOW, CHANNELS, FILTERS, KERNEL = 60, 66, 256, 25
 TIME, INPUT_DIM, HIDDEN, LATENT = 30, 30 * 256, (512, 256, 128), 32
@@ -81,8 +81,14 @@ class Clock:
         return False
 
 
-def bench_cvae(batch: int, n: int, epochs: int, style: bool = True, precision: str = "auto") -> tuple:
-    """(C)VAE training samples per second: (by wall time, by CPU time)."""
+#: product -> the path it ran on (printed with the tables)
+PATHS: dict = {}
+
+
+def bench_cvae(batch: int, n: int, epochs: int, style: bool = True, precision: str = "auto",
+               label: str = "") -> tuple:
+    """(C)VAE training samples per second: (by wall time, by CPU time); the path used goes
+    to PATHS[label]."""
     rng = np.random.default_rng(0)
     x = (rng.standard_normal((n, INPUT_DIM), dtype=np.float32) * 0.5)
     v = nn.VAE(INPUT_DIM, HIDDEN, LATENT, seed=0)
@@ -91,6 +97,9 @@ def bench_cvae(batch: int, n: int, epochs: int, style: bool = True, precision: s
     v.train(x[: batch * 2], epochs=1, batch_size=batch, learning_rate=1e-4, style=st, precision=precision)  # warm-up
     with Clock() as c:
         v.train(x, epochs=epochs, batch_size=batch, learning_rate=1e-4, style=st, threads=1, precision=precision)
+    if label:
+        choice = getattr(v, "last_choice", None) if precision == "auto" else None
+        PATHS[label] = v.last_precision + (f" (auto: {choice['reason']})" if choice else "")
     return n * epochs / c.wall, n * epochs / c.cpu
 
 
@@ -153,26 +162,37 @@ def derived(r: dict) -> dict:
             "convae_nominal_gflops": a * convae_flop_per_clip() / 1e9 if a else None,
             "paper_workload_s": PAPER_CLIPS * PAPER_EPOCHS / c if c else None,
             "paper_workload_fp32_s": (PAPER_CLIPS * PAPER_EPOCHS / r["cvae_train_b32_fp32_samples_per_s"]
-                                      if r.get("cvae_train_b32_fp32_samples_per_s") else None)}
+                                      if r.get("cvae_train_b32_fp32_samples_per_s") else None),
+            "paper_workload_bf16_s": (PAPER_CLIPS * PAPER_EPOCHS / r["cvae_train_b32_bf16_samples_per_s"]
+                                      if r.get("cvae_train_b32_bf16_samples_per_s") else None),
+            # auto against the fastest path measured in the same run (1.0: auto is the fastest)
+            "auto_vs_fastest": (c / max(v for v in (r.get("cvae_train_b32_fp32_samples_per_s"),
+                                                     r.get("cvae_train_b32_bf16_samples_per_s"), c) if v)
+                                if c else None)}
 
 
 def run_ours(quick: bool) -> tuple:
     """Our figures by wall time, the same by CPU time, and notes on missing functions."""
     notes: list = []
     k = 1 if quick else 3
+    n32 = 256 if quick else 749
     pairs = {
-        "cvae_train_b32_samples_per_s": guarded("cvae b32", lambda: bench_cvae(32, 256 if quick else 749, k), notes),
-        # the same with precision="fp32" (what the default is on CPUs without AVX512-BF16)
+        "cvae_train_b32_samples_per_s": guarded("cvae b32", lambda: bench_cvae(32, n32, k, label="CVAE b32"), notes),
+        # the same on each path precision="auto" chooses from
         "cvae_train_b32_fp32_samples_per_s": guarded(
-            "cvae b32 fp32", lambda: bench_cvae(32, 256 if quick else 749, k, precision="fp32"), notes),
-        "cvae_train_b128_samples_per_s": guarded("cvae b128", lambda: bench_cvae(128, 512 if quick else 1024, k), notes),
-        "vae_train_b32_samples_per_s": guarded("vae b32", lambda: bench_cvae(32, 256 if quick else 749, k, False), notes),
+            "cvae b32 fp32", lambda: bench_cvae(32, n32, k, precision="fp32", label="CVAE b32 fp32"), notes),
+        "cvae_train_b32_bf16_samples_per_s": (guarded(
+            "cvae b32 bf16", lambda: bench_cvae(32, n32, k, precision="bf16", label="CVAE b32 bf16"), notes)
+            if nn.bf16_available() else None),
+        "cvae_train_b128_samples_per_s": guarded("cvae b128", lambda: bench_cvae(
+            128, 512 if quick else 1024, k, label="CVAE b128"), notes),
+        "vae_train_b32_samples_per_s": guarded("vae b32", lambda: bench_cvae(32, n32, k, False, label="VAE b32"), notes),
         "convae_train_b64_clips_per_s": guarded("convae b64", lambda: bench_convae(64, 128 if quick else 512, k), notes),
         "sample_1000_s": guarded("sample", lambda: bench_sample(1000, 1 if quick else 3), notes),
         "sgemm_gflops": bench_sgemm(),
     }
     bf16 = 1.0 if nn.bf16_available() else 0.0
-    pairs["bf16_available"] = (bf16, bf16)  # 1: the default (auto) trained the VAE with bf16 products
+    pairs["bf16_available"] = (bf16, bf16)  # 1: this CPU can train the VAE with bf16 products
     wall = {key: (v[0] if v else None) for key, v in pairs.items()}
     cpu = {key: (v[1] if v else None) for key, v in pairs.items()}
     wall.update(derived(wall))
@@ -191,6 +211,19 @@ def best(a: dict, b: dict) -> dict:
             out[key] = min(a[key], v) if lower else max(a[key], v)
         elif a.get(key) is None:
             out[key] = v
+    return out
+
+
+def median_of(runs: list) -> dict:
+    """Per key the median of several runs (numbers; nested dicts key by key)."""
+    out = dict(runs[-1])
+    for key, v in runs[-1].items():
+        vals = [r.get(key) for r in runs]
+        if isinstance(v, dict):
+            out[key] = median_of([x for x in vals if isinstance(x, dict)])
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            nums = [x for x in vals if isinstance(x, (int, float))]
+            out[key] = float(np.median(nums)) if nums else None
     return out
 
 
@@ -215,12 +248,14 @@ def table(r: dict) -> str:
     rows = [
         ("CVAE train b32 (samples/s)", "cvae_train_b32_samples_per_s", True, ">= 2.5x"),
         ("CVAE train b32, precision fp32", "cvae_train_b32_fp32_samples_per_s", True, ""),
+        ("CVAE train b32, precision bf16", "cvae_train_b32_bf16_samples_per_s", True, ""),
         ("CVAE train b128 (samples/s)", "cvae_train_b128_samples_per_s", True, ""),
         ("VAE train b32 (samples/s)", "vae_train_b32_samples_per_s", True, ""),
         ("ConvAE train b64 (clips/s)", "convae_train_b64_clips_per_s", True, ">= 1.0x"),
         ("sample 1000 clips (s)", "sample_1000_s", False, ">= 1.3x"),
         ("paper workload 749x300 b32 (s)", "paper_workload_s", False, "< 120 s"),
         ("paper workload, precision fp32 (s)", "paper_workload_fp32_s", False, ""),
+        ("paper workload, precision bf16 (s)", "paper_workload_bf16_s", False, ""),
         ("paper workload, measured (--paper) (s)", "paper_workload_measured_s", False, "< 120 s"),
         ("sgemm 1024^3 (GFLOP/s)", "sgemm_gflops", True, ""),
     ]
@@ -243,12 +278,14 @@ def markdown(r: dict) -> str:
     rows = [
         ("CVAE training, batch 32 (samples/s)", "cvae_train_b32_samples_per_s", True, ">= 2.5x"),
         ("CVAE training, batch 32, precision fp32 (samples/s)", "cvae_train_b32_fp32_samples_per_s", True, ""),
+        ("CVAE training, batch 32, precision bf16 (samples/s)", "cvae_train_b32_bf16_samples_per_s", True, ""),
         ("CVAE training, batch 128 (samples/s)", "cvae_train_b128_samples_per_s", True, ""),
         ("VAE training, batch 32 (samples/s)", "vae_train_b32_samples_per_s", True, ""),
         ("ConvAE training, batch 64 (clips/s)", "convae_train_b64_clips_per_s", True, ">= 1x"),
         ("sampling 1,000 clips (s)", "sample_1000_s", False, ">= 1.3x"),
         ("paper workload, 749 clips x 300 epochs, b32 (s)", "paper_workload_s", False, "< 120 s"),
         ("paper workload, precision fp32 (s)", "paper_workload_fp32_s", False, ""),
+        ("paper workload, precision bf16 (s)", "paper_workload_bf16_s", False, ""),
         ("paper workload, measured with --paper (s)", "paper_workload_measured_s", False, "< 120 s"),
         ("sgemm 1024^3 (GFLOP/s)", "sgemm_gflops", True, ""),
     ]
@@ -282,11 +319,15 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=None,
                     help="alternate ours and the peer this many times and keep the best of each "
                          "(default 1 with --quick, else 2)")
+    ap.add_argument("--stat", choices=["best", "median"], default="best",
+                    help="how the repeats are merged: the best of each figure (default) or the "
+                         "median (steadier on a shared machine)")
     args = ap.parse_args()
     repeat = args.repeat or (1 if args.quick else 2)
     t0 = time.time()
     r: dict = {}
     notes: list = []
+    runs: list = []
     for _ in range(repeat):
         wall, cpu, notes = run_ours(args.quick)
         run = {**wall, "cpu_time": cpu}
@@ -295,7 +336,10 @@ def main() -> None:
             run.update(peer)
             run["cpu_time"].update({"peer_" + k: v for k, v in peer.pop("peer_cpu_time", {}).items()})
             run.pop("peer_cpu_time", None)
+        runs.append(run)
         r = best(r, run) if r else run
+    if args.stat == "median":
+        r = median_of(runs)
     # derived figures from the merged best rates (not merged on their own)
     for src in (r, r["cpu_time"]):
         src.update(derived(src))
@@ -305,17 +349,25 @@ def main() -> None:
             # the peer runs float32 either way: its figures face our fp32 rows too
             src["peer_cvae_train_b32_fp32_samples_per_s"] = peer_b32
             src["peer_paper_workload_fp32_s"] = src["peer_paper_workload_s"]
+            src["peer_cvae_train_b32_bf16_samples_per_s"] = peer_b32
+            src["peer_paper_workload_bf16_s"] = src["peer_paper_workload_s"]
     if args.paper:  # the paper's workload for real: one 300-epoch call over 749 clips
         rates = bench_cvae(32, PAPER_CLIPS, PAPER_EPOCHS)
         r["paper_workload_measured_s"] = PAPER_CLIPS * PAPER_EPOCHS / rates[0]
         r["cpu_time"]["paper_workload_measured_s"] = PAPER_CLIPS * PAPER_EPOCHS / rates[1]
+    PATHS["ConvAE b64"] = ("fp32, LocoStyle's AVX-512 kernel (nn_gemm.c)" if "avx512f" in precision.cpu_model()
+                           else "fp32, OpenBLAS")
+    PATHS["sampling"] = "fp32, OpenBLAS (VAE output layer composed with the conv decoder)"
+    r["paths"] = dict(PATHS)
+    r["cpu"] = precision.cpu_model()
     r["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}"
     r["quick"] = args.quick
     r["repeat"] = repeat
     r["elapsed_s"] = time.time() - t0
     if notes:
         r["notes"] = notes
-    print("By wall-clock time (best of", repeat, "runs):")
+    r["stat"] = args.stat
+    print(f"By wall-clock time ({args.stat} of {repeat} runs):")
     print(table(r))
     print()
     print("By process CPU time (1 thread: close to a quiet machine's wall time):")
@@ -323,6 +375,13 @@ def main() -> None:
     if args.markdown:
         print()
         print(markdown(r))
+    print()
+    print("Paths (precision='auto' chooses per CPU by a cached calibration, locostyle.precision):")
+    for label, path in r["paths"].items():
+        print(f"  {label:22s} {path}")
+    a = r.get("auto_vs_fastest")
+    if a:
+        print(f"  auto against the fastest path of this run: {100 * a:.1f} % (goal >= 97 %)")
     for n in notes:
         print("note:", n)
     print(f"machine: {r['machine']} (1-minute load average at the end), {r['elapsed_s']:.0f} s")

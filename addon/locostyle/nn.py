@@ -290,8 +290,9 @@ class VAE:
         1 M weights (the two 7680 x 512 layers) multiply bfloat16-rounded
         operands with float32 sums while weights, gradients and Adam state stay
         float32 (needs a CPU with AVX512-BF16 and ``threads=1``, see
-        :func:`bf16_available`); ``"auto"`` (default): bf16 where it can run,
-        else fp32."""
+        :func:`bf16_available`); ``"auto"`` (default): the faster of the two
+        on this CPU for these sizes, measured once and cached
+        (:mod:`locostyle.precision`); ``last_precision`` then tells which."""
         d = self.input_dim
         arr = np.asarray(data)
         if arr.ndim == 3 and arr.shape[1] * arr.shape[2] == d:
@@ -307,6 +308,13 @@ class VAE:
         history = np.zeros((epochs, 4), dtype=np.float32)
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+        if precision == "auto":
+            from . import precision as _precision
+            self.last_choice = _precision.choose(d, self.hidden, self.latent, batch_size,
+                                                 g is not None, threads)
+            precision = self.last_choice["path"]
+        #: the product path of the last training call ("fp32" or "bf16")
+        self.last_precision = precision
         args = (x, x.shape[0], g, t, ch, alpha, prior, batch_mean, epochs, batch_size, float(learning_rate), float(beta1),
                 float(beta2), float(eps), float(grad_clip), int(seed) & (2**64 - 1), threads,
                 PRECISIONS[precision])
