@@ -37,11 +37,15 @@ KEYS = ("fd", "contact", "skate", "target_frac", "jerk", "diversity")
 LOAD_SNIPPET = ("import sys, time; sys.path.insert(0, {addon!r}); "
                 "from locostyle.library import Library; t0 = time.perf_counter(); "
                 "Library.load({path!r}); print('LOAD', time.perf_counter() - t0)")
+#: in Blender: the add-on's own loader (what its Library panel and generate() call)
+BLENDER_SNIPPET = ("import sys, time; sys.path.insert(0, {addon!r}); "
+                   "from locostyle.blender import crowd; t0 = time.perf_counter(); "
+                   "crowd.load_library({path!r}); print('LOAD', time.perf_counter() - t0)")
 
 
 def load_seconds(path: Path, repeats: int = 5, blender: bool = False) -> float:
     """Median seconds of ``Library.load`` in a fresh process (python3, or headless Blender)."""
-    code = LOAD_SNIPPET.format(addon=str(ROOT / "addon"), path=str(path))
+    code = (BLENDER_SNIPPET if blender else LOAD_SNIPPET).format(addon=str(ROOT / "addon"), path=str(path))
     times = []
     for _ in range(repeats):
         if blender:
@@ -81,6 +85,8 @@ def main(argv=None) -> int:
     ap.add_argument("--work", default="/tmp/locostyle-lean")
     ap.add_argument("--json")
     ap.add_argument("--blender", action="store_true", help="also time loading in headless Blender")
+    ap.add_argument("--load-only", action="store_true", help="sizes and load times, no evaluation")
+    ap.add_argument("--repeats", type=int, default=5, help="fresh processes per load time (median)")
     args = ap.parse_args(argv)
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
@@ -97,13 +103,18 @@ def main(argv=None) -> int:
     for name, p in paths.items():
         lib = Library.load(p)
         v = {"path": str(p), "version": lib.version, "weights": lib.weights, "sizes": lib.sizes(),
-             "load_cli_s": load_seconds(p)}
+             "load_cli_s": load_seconds(p, args.repeats)}
         if args.blender and shutil.which("blender"):
-            v["load_blender_s"] = load_seconds(p, repeats=3, blender=True)
+            v["load_blender_s"] = load_seconds(p, repeats=args.repeats, blender=True)
         print(f"{name}: {v['sizes']['file'] / 1e6:.1f} MB, load {v['load_cli_s']:.3f} s"
               + (f", in Blender {v['load_blender_s']:.3f} s" if "load_blender_s" in v else ""), flush=True)
-        v["figures"] = judge(lib, work / name, args.walks, args.steps)
         out["variants"][name] = v
+        if not args.load_only:
+            v["figures"] = judge(lib, work / name, args.walks, args.steps)
+    if args.load_only:
+        if args.json:
+            Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
+        return 0
     ref = out["variants"]["full"]["figures"]
     print("\nrelative difference to the full library (max over neutral and styles):")
     for name, v in out["variants"].items():

@@ -215,7 +215,7 @@ def m_not_store(p):
 
 def m_newer(p):
     b = _bytes(_model(p))
-    b[8:12] = (2).to_bytes(4, "little")
+    b[8:12] = (3).to_bytes(4, "little")
     return store.load, _rewrite(p, _header_crc(b))
 
 
