@@ -214,6 +214,25 @@ def best(a: dict, b: dict) -> dict:
     return out
 
 
+def auto_check(rounds: int, n: int = PAPER_CLIPS, epochs: int = 1) -> dict:
+    """CVAE b32 on auto and on every valid path, alternated (the order rotated each round,
+    so drift on a shared machine falls on all of them alike): the medians (samples/s, by
+    wall and by CPU time) and auto against the fastest path."""
+    paths = ["auto"] + precision.valid_paths(1)
+    rates: dict = {p: [] for p in paths}
+    for k in range(rounds):
+        order = paths[k % len(paths):] + paths[:k % len(paths)]
+        for p in order:
+            rates[p].append(bench_cvae(32, n, epochs, precision=p, label=f"CVAE b32 {p} (check)"))
+    out: dict = {"rounds": rounds, "paths": {}}
+    for i, kind in enumerate(("wall", "cpu")):
+        med = {p: float(np.median([r[i] for r in v])) for p, v in rates.items()}
+        out["paths"][kind] = med
+        out[f"auto_vs_fastest_{kind}"] = med["auto"] / max(v for p, v in med.items() if p != "auto")
+    out["auto_path"] = PATHS.get("CVAE b32 auto (check)")
+    return out
+
+
 def median_of(runs: list) -> dict:
     """Per key the median of several runs (numbers; nested dicts key by key)."""
     out = dict(runs[-1])
@@ -322,7 +341,21 @@ def main() -> None:
     ap.add_argument("--stat", choices=["best", "median"], default="best",
                     help="how the repeats are merged: the best of each figure (default) or the "
                          "median (steadier on a shared machine)")
+    ap.add_argument("--auto-check", type=int, metavar="ROUNDS", default=0,
+                    help="only compare precision auto with each valid path (CVAE b32, 749 "
+                         "samples per call, the paths alternated for ROUNDS rounds; medians)")
     args = ap.parse_args()
+    if args.auto_check:
+        res = auto_check(args.auto_check)
+        print(f"CVAE training, batch 32, {res['rounds']} alternated rounds (median samples/s):")
+        for kind in ("wall", "cpu"):
+            print(f"  by {kind:4s} time: " + ", ".join(f"{p} {v:,.0f}" for p, v in res["paths"][kind].items())
+                  + f"; auto = {100 * res[f'auto_vs_fastest_{kind}']:.1f} % of the fastest path")
+        print(f"  auto ran on: {res['auto_path']}")
+        print(f"  cpu: {precision.cpu_model()}, load {os.getloadavg()[0]:.2f}")
+        if args.json:
+            Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
+        return
     repeat = args.repeat or (1 if args.quick else 2)
     t0 = time.time()
     r: dict = {}

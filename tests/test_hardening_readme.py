@@ -368,7 +368,20 @@ def m_library_bad_metadata(p):
     return _library_edit(p, lambda t, m: m.update(primitives=[]))
 
 
+def m_half_in_v1(p):
+    store.save(p, {"params": store.BFloat16(np.ones(8, np.float32))}, {})
+    b = _bytes(p)
+    b[8:12] = (1).to_bytes(4, "little")
+    return store.load, _rewrite(p, _header_crc(b))
+
+
+def m_library_weights(p):
+    return _library_edit(p, lambda t, m: m.update(weights="fp8"))
+
+
 MODEL_ROWS = {
+    "a 16-bit tensor in a file of format version 1 (a crafted file)": [m_half_in_v1],
+    "a style library that stores its weights in an unknown way": [m_library_weights],
     "empty file": [m_empty],
     "a folder": [m_folder],
     "missing or unreadable": [m_missing],

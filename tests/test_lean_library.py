@@ -115,3 +115,36 @@ def test_info_shows_sizes_per_part(tmp_path, capsys):
     import json
     info = json.loads(capsys.readouterr().out)
     assert info["sizes"]["styles"]["proud"] > 0 and info["version"] == 3
+
+
+def test_add_style_keeps_the_lean_decoder_and_samples_the_same_after_reload(tmp_path):
+    """End to end at proportions where composing pays (filters 160: input_dim 4,800 >
+    window x channels 3,960): the style is stored as motion decoders, in memory right after
+    add-style as in the file, so its samples are the same bits before and after reloading."""
+    import sys
+    from locostyle import training
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "samples"))
+    try:
+        import generate
+    finally:
+        sys.path.pop(0)
+    files = [str(p) for p in generate.generate(tmp_path / "walks", neutral=4, examples=1, verbose=False)]
+    path = tmp_path / "lean.lib"
+    st = training.TrainSettings.tiny(filters=160)
+    training.train_library([str(tmp_path / "walks")], str(path), settings=st)
+    lib = training.add_style(str(path), "proud", [f for f in files if "_proud_" in f], epochs=2)
+    s = lib.style_models["proud"]
+    assert s.motion and not s.decoders
+    again = Library.load(path)
+    assert again.weights == "fp16" and set(again.style_models["proud"].motion) == set(s.motion)
+    assert again.sizes()["dtypes"]["float16"] > 0
+    for prim in sorted(s.motion)[:2]:
+        a, _ = synthesis.sample_steps(lib, prim, "proud", 4, seed=11)
+        b, _ = synthesis.sample_steps(again, prim, "proud", 4, seed=11)
+        np.testing.assert_array_equal(a, b)
+        c, _ = synthesis.sample_steps(again, prim, "proud", 4, seed=11, z="prior")
+        assert np.isfinite(c).all() and not np.array_equal(c, b)
+    with pytest.raises(ValueError, match="keeps only its sampling decoder"):
+        again.vae(sorted(s.motion)[0], "proud")
+    g = synthesis.generate_motion(again, style="proud", steps=4, seed=2)
+    assert np.isfinite(g.positions).all() and len(g.positions) > 30
