@@ -1,9 +1,11 @@
 /* bind_store.c - Python binding of the tensor store (ls_store.h).
  *   store_save(path, entries, meta)   entries: sequence of (name, dtype, shape, buffer)
- *   store_load(path) -> (data, entries, meta)
+ *   store_load(path, widen=False) -> (data, wide, entries, meta)
  *       data: a StoreData object whose (writable) buffer is the whole file as
- *       read, the one copy of its bytes; entries: list of (name, dtype, shape,
- *       offset, nbytes) into that buffer
+ *       read, the one copy of its bytes; wide (with widen, else None): one
+ *       buffer with the float32 values of every 16-bit float entry; entries:
+ *       list of (name, dtype, shape, offset, nbytes, wide_offset) into data
+ *       (and, wide_offset >= 0, into wide)
  * dtype is the ls_dtype code (1 float32, 2 int32, 3 uint8, 4 bfloat16,
  * 5 float16); locostyle/store.py turns these into numpy views of the buffer
  * (no per-tensor copy).  The GIL is released while the file is read or
@@ -121,7 +123,9 @@ done:
 /* The loaded store, kept alive by the numpy views of its buffer. */
 typedef struct store_data {
     PyObject_HEAD
-    ls_store *store;
+    ls_store *store;   /* the file's buffer, or NULL for ... */
+    void *raw;         /* ... a buffer of its own (the widened 16-bit tensors) */
+    size_t raw_size;
     Py_ssize_t exports;
 } store_data;
 
@@ -130,6 +134,8 @@ static void store_data_dealloc(PyObject *self)
     PyTypeObject *tp = Py_TYPE(self);
     ls_store_free(((store_data *)self)->store);
     ((store_data *)self)->store = NULL;
+    free(((store_data *)self)->raw);
+    ((store_data *)self)->raw = NULL;
     freefunc tp_free = (freefunc)PyType_GetSlot(tp, Py_tp_free);
     tp_free(self);
     Py_DECREF(tp);
@@ -138,8 +144,8 @@ static void store_data_dealloc(PyObject *self)
 static int store_data_getbuffer(PyObject *self, Py_buffer *view, int flags)
 {
     store_data *d = (store_data *)self;
-    size_t size = 0;
-    void *p = ls_store_data_mut(d->store, &size);
+    size_t size = d->raw_size;
+    void *p = d->store ? ls_store_data_mut(d->store, &size) : d->raw;
     if (!p) {
         PyErr_SetString(PyExc_BufferError, "the store was not loaded");
         view->obj = NULL;
@@ -172,7 +178,7 @@ static PyType_Spec store_data_spec = {
     store_data_slots,
 };
 
-static PyObject *entry_tuple(const ls_tensor *e, const unsigned char *base)
+static PyObject *entry_tuple(const ls_tensor *e, const unsigned char *base, Py_ssize_t wide)
 {
     PyObject *shape = PyTuple_New(e->ndim);
     if (!shape) return NULL;
@@ -185,13 +191,14 @@ static PyObject *entry_tuple(const ls_tensor *e, const unsigned char *base)
         PyTuple_SetItem(shape, d, v);
     }
     Py_ssize_t offset = (Py_ssize_t)((const unsigned char *)e->data - base);
-    return Py_BuildValue("(siNnn)", e->name, e->dtype, shape, offset, (Py_ssize_t)e->nbytes);
+    return Py_BuildValue("(siNnnn)", e->name, e->dtype, shape, offset, (Py_ssize_t)e->nbytes, wide);
 }
 
 static PyObject *py_store_load(PyObject *module, PyObject *args)
 {
     PyObject *path_obj, *path_bytes = NULL;
-    if (!PyArg_ParseTuple(args, "O", &path_obj)) return NULL;
+    int widen = 0;
+    if (!PyArg_ParseTuple(args, "O|p", &path_obj, &widen)) return NULL;
     if (!parse_path(path_obj, &path_bytes)) return NULL;
     const char *path = PyBytes_AsString(path_bytes);
     if (!path) {
@@ -201,51 +208,86 @@ static PyObject *py_store_load(PyObject *module, PyObject *args)
     ls_error err;
     ls_error_clear(&err);
     ls_store *s = NULL;
+    float *wbuf = NULL;
+    size_t *woff = NULL, wsize = 0;
     int rc;
     Py_BEGIN_ALLOW_THREADS
     rc = ls_store_load(path, &s, &err);
+    if (!rc && widen) {
+        int count = ls_store_count(s);
+        woff = (size_t *)malloc(sizeof(size_t) * (size_t)(count ? count : 1));
+        if (!woff) rc = ls_error_set(&err, LS_ERR_NOMEM, "loading '%s': out of memory", path);
+        else rc = ls_store_widen_all(s, &wbuf, woff, &err);
+        for (int i = 0; !rc && i < count; i++)
+            if (woff[i] != (size_t)-1) wsize = woff[i] + ls_store_entry(s, i)->nbytes * 2;
+        if (rc) ls_store_free(s), s = NULL;
+    }
     Py_END_ALLOW_THREADS
     Py_DECREF(path_bytes);
-    if (rc) return ls_bind_raise(module, &err);
+    if (rc) {
+        free(woff);
+        return ls_bind_raise(module, &err);
+    }
     PyObject *tp = PyObject_GetAttrString(module, "StoreData");
     if (!tp) {
         ls_store_free(s);
+        free(wbuf), free(woff);
         return NULL;
     }
     allocfunc alloc = (allocfunc)PyType_GetSlot((PyTypeObject *)tp, Py_tp_alloc);
     store_data *data = (store_data *)alloc((PyTypeObject *)tp, 0);
+    store_data *wide = wbuf ? (store_data *)alloc((PyTypeObject *)tp, 0) : NULL;
     Py_DECREF(tp);
-    if (!data) {
+    if (!data || (wbuf && !wide)) {
         ls_store_free(s);
+        free(wbuf), free(woff);
+        Py_XDECREF((PyObject *)data);
+        Py_XDECREF((PyObject *)wide);
         return NULL;
     }
     data->store = s; /* owned by data from here on */
+    data->raw = NULL;
+    data->raw_size = 0;
     data->exports = 0;
+    if (wide) {
+        wide->store = NULL;
+        wide->raw = wbuf; /* owned by wide */
+        wide->raw_size = wsize;
+        wide->exports = 0;
+    }
     const unsigned char *base = ls_store_data(s, NULL);
     int n = ls_store_count(s);
     PyObject *list = PyList_New(n);
     if (!list) {
-        Py_DECREF(data);
+        Py_DECREF((PyObject *)data);
+        Py_XDECREF((PyObject *)wide);
+        free(woff);
         return NULL;
     }
     for (int i = 0; i < n; i++) {
-        PyObject *item = entry_tuple(ls_store_entry(s, i), base);
+        Py_ssize_t wo = woff && woff[i] != (size_t)-1 ? (Py_ssize_t)woff[i] : -1;
+        PyObject *item = entry_tuple(ls_store_entry(s, i), base, wo);
         if (!item) {
             Py_DECREF(list);
-            Py_DECREF(data);
+            Py_DECREF((PyObject *)data);
+            Py_XDECREF((PyObject *)wide);
+            free(woff);
             return NULL;
         }
         PyList_SetItem(list, i, item);
     }
+    free(woff);
     size_t ml;
     const char *meta = ls_store_metadata(s, &ml);
     PyObject *meta_str = PyUnicode_DecodeUTF8(meta, (Py_ssize_t)ml, "strict");
     if (!meta_str) {
         Py_DECREF(list);
-        Py_DECREF(data);
+        Py_DECREF((PyObject *)data);
+        Py_XDECREF((PyObject *)wide);
         return NULL;
     }
-    return Py_BuildValue("(NNN)", (PyObject *)data, list, meta_str);
+    return Py_BuildValue("(NNNN)", (PyObject *)data, wide ? (PyObject *)wide : Py_NewRef(Py_None), list,
+                         meta_str);
 }
 
 /* store_convert(src, dtype, n, out, widen): out = float32 of the n 16-bit values
@@ -291,8 +333,8 @@ static PyMethodDef store_methods[] = {
     {"store_save", py_store_save, METH_VARARGS,
      "store_save(path, entries, meta): save [(name, dtype, shape, buffer)] and a str atomically."},
     {"store_load", py_store_load, METH_VARARGS,
-     "store_load(path) -> (data, [(name, dtype, shape, offset, nbytes)], meta): read and validate a store "
-     "file; the entries are byte ranges of data's buffer."},
+     "store_load(path, widen=False) -> (data, wide, [(name, dtype, shape, offset, nbytes, wide_offset)], meta): "
+     "read and validate a store file; the entries are byte ranges of data's buffer (and of wide's)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -16,7 +16,7 @@ array wrapped in :class:`BFloat16` as bfloat16 (rounded to nearest even); such
 files are store format version 2 (files without them stay version 1, and both
 are read).  ``load`` widens both to float32 by default (the one copy of those
 tensors); every other tensor is a view into the one buffer the file was read
-into (no per-tensor copy).
+into (no per-tensor copy); the widened ones share one second buffer.
 """
 from __future__ import annotations
 
@@ -140,14 +140,15 @@ def load(path: "str | os.PathLike[str]", widen: bool = True,
     are float16 arrays and uint16 arrays of bfloat16 bits.  ``stored``, when
     given, is filled with ``name -> (dtype name, bytes in the file)``."""
     path = os.fspath(path)
-    data, entries, meta = _native.store_load(path)
+    data, wide, entries, meta = _native.store_load(path, bool(widen))
     tensors: Dict[str, np.ndarray] = {}
-    for name, code, shape, offset, nbytes in entries:
+    for name, code, shape, offset, nbytes, wide_offset in entries:
         dt = _CODE_DTYPES[code]
-        arr = np.frombuffer(data, dtype=dt, count=nbytes // dt.itemsize, offset=offset).reshape(shape)
-        if widen and code in (BF16_CODE, 5):
-            arr = _widen(arr, code)
-        tensors[name] = arr
+        if wide_offset >= 0:   # a 16-bit float tensor widened in C into one shared buffer
+            arr = np.frombuffer(wide, dtype=np.float32, count=nbytes // 2, offset=wide_offset)
+        else:
+            arr = np.frombuffer(data, dtype=dt, count=nbytes // dt.itemsize, offset=offset)
+        tensors[name] = arr.reshape(shape)
         if stored is not None:
             stored[name] = (DTYPE_NAMES[code], int(nbytes))
     try:

@@ -110,6 +110,12 @@ int ls_store_widen(float *dst, const void *src, int dtype, size_t n, ls_error *e
  * NaN; float16 overflows to infinity: callers keep such tensors float32). */
 int ls_store_narrow(void *dst, int dtype, const float *src, size_t n, ls_error *err);
 
+/* A float32 copy of every float16 / bfloat16 entry of a loaded store, all in
+ * one allocation (*buffer, freed with free(); NULL when there are none):
+ * offsets[i] (count entries) is entry i's byte offset in it, or SIZE_MAX for
+ * the entries that are not 16-bit floats. */
+int ls_store_widen_all(const ls_store *s, float **buffer, size_t *offsets, ls_error *err);
+
 /* CRC32 (zlib polynomial); start with crc = 0. */
 uint32_t ls_crc32(uint32_t crc, const void *data, size_t n);
 /* The CRC32 of A followed by B from crc1 = CRC(A), crc2 = CRC(B) and B's length

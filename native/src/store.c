@@ -660,6 +660,49 @@ static int parse_store(const char *path, const unsigned char *buf, size_t len, l
     return LS_OK;
 }
 
+/* A large buffer: 2 MB aligned and marked for transparent huge pages when it is
+ * large (page faults cost ~14 us each on these VMs), else 64-byte aligned. */
+static void *alloc_large(size_t size, size_t *cap_out)
+{
+    size_t align = size >= ((size_t)8 << 20) ? ((size_t)2 << 20) : DATA_ALIGN;
+    size_t cap = (size_t)align_up(size ? size : 1, align);
+    void *buf = aligned_alloc(align, cap);
+#ifdef MADV_HUGEPAGE
+    if (buf && align > DATA_ALIGN) (void)madvise(buf, cap, MADV_HUGEPAGE); /* advice only */
+#endif
+    if (cap_out) *cap_out = cap;
+    return buf;
+}
+
+int ls_store_widen_all(const ls_store *s, float **buffer, size_t *offsets, ls_error *err)
+{
+    if (!s || !buffer || !offsets) return ls_error_set(err, LS_ERR_VALUE, "ls_store_widen_all: NULL argument");
+    *buffer = NULL;
+    size_t total = 0;
+    for (int i = 0; i < s->count; i++) {
+        const ls_tensor *t = &s->entries[i];
+        offsets[i] = (size_t)-1;
+        if (t->dtype == LS_DTYPE_BFLOAT16 || t->dtype == LS_DTYPE_FLOAT16) {
+            offsets[i] = total;
+            total += (size_t)align_up(t->nbytes * 2, DATA_ALIGN);
+        }
+    }
+    if (total == 0) return LS_OK;
+    float *buf = (float *)alloc_large(total, NULL);
+    if (!buf) return ls_error_set(err, LS_ERR_NOMEM, "widening the 16-bit tensors: out of memory for %zu bytes", total);
+    for (int i = 0; i < s->count; i++) {
+        const ls_tensor *t = &s->entries[i];
+        if (offsets[i] == (size_t)-1) continue;
+        int rc = ls_store_widen((float *)(void *)((char *)buf + offsets[i]), t->data, t->dtype, t->nbytes / 2, err);
+        if (rc) {
+            free(buf);
+            return rc;
+        }
+    }
+    *buffer = buf;
+    return LS_OK;
+}
+
 int ls_store_load(const char *path, ls_store **out, ls_error *err)
 {
     if (!out) return ls_error_set(err, LS_ERR_VALUE, "ls_store_load: out is NULL");
@@ -700,12 +743,7 @@ int ls_store_load(const char *path, ls_store **out, ls_error *err)
      * pages: on these VMs a fault costs ~14 us, so 4 KB pages made reading a
      * 280 MB library take 1 s in page faults alone (measured 1.3 s -> see
      * bench/RESULTS.md, section library) */
-    size_t align = size >= ((size_t)8 << 20) ? ((size_t)2 << 20) : DATA_ALIGN;
-    size_t cap = (size_t)align_up(size, align);
-    unsigned char *buf = (unsigned char *)aligned_alloc(align, cap);
-#ifdef MADV_HUGEPAGE
-    if (buf && align > DATA_ALIGN) (void)madvise(buf, cap, MADV_HUGEPAGE); /* advice only */
-#endif
+    unsigned char *buf = (unsigned char *)alloc_large(size, NULL);
     if (!s || !buf) {
         close(fd);
         free(s);
