@@ -172,3 +172,26 @@ def test_batch_crowd_walks_along_a_curve_of_the_scene_file():
     # walked along -X most of the 7 m, staying in their lanes
     for s, e in zip(starts, ends):
         assert e[0] < -4.5 and abs(e[1] - s[1]) < 0.6, (s, e)
+
+
+def test_old_format_and_lean_libraries_load_and_generate():
+    """A library of the previous format (float32, library format 2) and the same library
+    rewritten lean (format 3, float16 weights) load through the add-on's loader, under a
+    second each, and generate characters in the style."""
+    import time
+
+    import locostyle.blender as lsb
+    from locostyle.blender import crowd
+    from locostyle.library import Library
+
+    old = blutil.ROOT / "tests" / "data" / "library_store_v1.lib"
+    folder = blutil.temp_dir()
+    lean = folder / "lean.lsl"
+    Library.load(old).save(lean, weights="fp16")
+    for path, version in ((old, 2), (lean, 3)):
+        t0 = time.perf_counter()
+        lib = crowd.load_library(str(path))
+        assert time.perf_counter() - t0 < 1.0
+        assert lib.version == version and lib.styles == ["neutral", "proud"]
+        rigs = lsb.generate(library=str(path), style="proud", count=2, layout="LINE", seed=1, steps=4)
+        assert len(rigs) == 2 and all(r.type == 'ARMATURE' for r in rigs)
