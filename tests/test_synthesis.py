@@ -307,7 +307,8 @@ def test_example_variation_adds_the_examples_own_steps(lib, monkeypatch, tmp_pat
     # stored in the file and read back
     lib.save(tmp_path / "copy.lib")
     back = Library.load(tmp_path / "copy.lib")
-    np.testing.assert_array_equal(back.style_models["proud"].variations[prim], var)
+    np.testing.assert_allclose(back.style_models["proud"].variations[prim], var,
+                               rtol=1e-3, atol=1e-4)   # stored as the library's weights (fp16)
     post = lib.posterior(prim, "proud")
     k = post.shape[1] // 2
     idx = np.arange(8) % len(post)
