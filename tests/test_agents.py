@@ -83,3 +83,57 @@ def test_crowd_report_measures_the_final_motions(lib, tmp_path):  # noqa: F811
     assert back["route_max_m"] < 0.3 and back["stop_from_goal_max_m"] < 0.5
     assert 0.2 < back["feet"]["contact_frac"] < 0.8
     assert (tmp_path / "r.png").stat().st_size > 5000
+
+
+def test_walks_closer_than_the_minimum_are_drawn_again():
+    """separate_walks redraws the walk of an agent that comes too close, keeps the best
+    draw, and leaves the others alone (walks made by a stand-in for the synthesis whose
+    lateral offset depends on the seed)."""
+    frames, ft = 120, 1 / 30
+    agents = [ag.Agent(route=np.array([[0.0, 0.0], [0.0, 4.0]])),
+              ag.Agent(route=np.array([[0.0, 4.0], [0.0, 0.0]]))]
+    drawn = []
+
+    def walk(k, seed):
+        drawn.append((k, seed))
+        z = np.linspace(0.0, 4.0, frames) if k == 0 else np.linspace(4.0, 0.0, frames)
+        x = 0.0 if k == 0 else (0.2 if seed % 3 else 0.6)   # only some draws pass clear
+        pos = np.zeros((frames, 21, 3), np.float32)
+        pos[:, :, 0], pos[:, :, 2] = x, z[:, None]
+        return synthesis.GeneratedMotion(positions=pos, frame_time=ft, primitives=[])
+
+    first = [walk(0, 1), walk(1, 1)]
+    before, _ = ag.closest_approach([(g.positions, ft, 0.0) for g in first])
+    assert before == pytest.approx(0.2, abs=0.01)
+    drawn.clear()
+    out = ag.separate_walks(agents, first, walk, seed=1, min_distance=0.45)
+    after, per_frame = ag.closest_approach([(g.positions, ft, 0.0) for g in out])
+    assert after >= 0.45 and (per_frame >= 0.45).all()
+    assert out[0] is first[0] or out[1] is first[1]          # one redrawn, the other kept
+    assert 1 <= len(drawn) <= ag.REDRAWS
+    # nothing to do: no redraws at all
+    drawn.clear()
+    ag.separate_walks(agents, out, walk, seed=1, min_distance=0.45)
+    assert drawn == []
+    # no draw clears it: the walk it had is kept (never a worse one)
+    stuck = ag.separate_walks(agents, first, lambda k, seed: walk(k, 1), seed=1, min_distance=0.45)
+    assert stuck[0] is first[0] and stuck[1] is first[1]
+
+
+def test_a_walk_longer_than_its_plan_finishes_at_its_own_pace():
+    """Past the end of its plan a walk plays out at normal speed (it crept on at 1/2.5
+    speed, or stood paused for tens of seconds, before)."""
+    ft = 1 / 30
+    n = int(5.0 / ft) + 1
+    pos = np.zeros((n, 21, 3), np.float32)
+    pos[:, :, 2] = np.linspace(0.0, 5.0, n)[:, None]       # 1 m/s for 5 s
+    pos[:, :, 1] = 0.9
+    g = synthesis.GeneratedMotion(positions=pos, frame_time=ft, primitives=[])
+    path = np.array([[0.0, 0.0], [0.0, 4.0]])
+    marks, t_at = np.array([0.0, 4.0]), np.array([0.0, 4.0])  # the plan ends after 4 m, at 4 s
+    out = ag.retime_to_plan(g, path, marks, t_at)
+    assert out.n_frames * ft == pytest.approx(5.0, abs=0.1)
+    np.testing.assert_allclose(out.positions[-1], pos[-1], atol=1e-4)
+    # while the plan runs the walk keeps to it
+    k = int(round(2.0 / ft))
+    assert abs(out.positions[k, 0, 2] - 2.0) < 0.05

@@ -214,32 +214,119 @@ def _track_path(plan: Plan, spacing: float = 0.25) -> Tuple[np.ndarray, np.ndarr
     return np.stack([x, z], 1), t
 
 
+#: after synthesis, an agent whose hips come closer than MIN_DISTANCE (m) to another's has
+#: its walk drawn again with other seeds, up to REDRAWS times per round, for at most
+#: REDRAW_ROUNDS rounds (a walk follows its planned track within 0.1 m at 90 % of frames but
+#: up to 0.5-0.8 m where the track turns sharply or waits, differently for every draw)
+MIN_DISTANCE = 0.45
+REDRAWS = 8
+REDRAW_ROUNDS = 3
+
+
 def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[Plan],
-                     seed: int = 0, action: str = "walk", ground=None
+                     seed: int = 0, action: str = "walk", ground=None,
+                     min_distance: Optional[float] = MIN_DISTANCE
                      ) -> List["synthesis.GeneratedMotion"]:
     """Each agent walked along its planned track (see the module doc), on `ground` (a
-    terrain ``f(x, z) -> y``) when given; motion k starts at ``agents[k].delay``."""
-    out = []
-    for k, (a, p) in enumerate(zip(agents, plans)):
-        path, t_at = _track_path(p)
-        if len(path) < 2 or np.linalg.norm(path[-1] - path[0]) < 1e-3:
-            path = np.stack([a.route[0], a.route[0] + 0.01 * (a.route[1] - a.route[0])])
-            t_at = np.array([0.0, 1.0])
-        marks = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-        # the plan's speed at each metre of its track: where it slowed, the walk slows
-        dts = np.maximum(np.diff(t_at), 1e-6)
-        v_seg = np.diff(marks) / dts
-
-        def profile(walked, marks=marks, v_seg=v_seg, vmax=p.speed):
-            j = int(np.clip(np.searchsorted(marks, walked, side="right") - 1, 0, len(v_seg) - 1))
-            return float(np.clip(v_seg[j], 0.3 * vmax, 1.15 * vmax))
-
-        g = synthesis.generate_motion(library, style=a.style, seed=seed + 7919 * k, path=path,
-                                      action=action, speed=profile, ground=ground,
-                                      style_changes=a.style_changes,
-                                      path_lookahead=TRACK_LOOKAHEAD)
-        out.append(retime_to_plan(g, path, marks, t_at))
+    terrain ``f(x, z) -> y``) when given; motion k starts at ``agents[k].delay``. With
+    `min_distance` (m; None: off) the walks of agents that come closer than that are
+    drawn again (``separate_walks``)."""
+    walk = lambda k, s: _walk_agent(library, agents[k], plans[k], s, action, ground)  # noqa: E731
+    out = [walk(k, seed + 7919 * k) for k in range(len(agents))]
+    if min_distance is not None and len(out) > 1:
+        out = separate_walks(agents, out, walk, seed, float(min_distance))
     return out
+
+
+def _hips_tracks(agents: Sequence[Agent], motions) -> Tuple[np.ndarray, float]:
+    """((n, F, 2) every agent's hips on the ground plane over the crowd's frames (standing
+    before its start and after its end), frame time)."""
+    ft = motions[0].frame_time
+    end = max(a.delay + g.n_frames * ft for a, g in zip(agents, motions))
+    frames = int(math.ceil(end / ft))
+    hips = np.empty((len(motions), frames, 2))
+    for i, (a, g) in enumerate(zip(agents, motions)):
+        hips[i] = _hips_of(g, a.delay, frames)
+    return hips, ft
+
+
+def _hips_of(g, start: float, frames: int) -> np.ndarray:
+    """(frames, 2) the hips of motion g on the ground plane at the crowd's frames."""
+    return _hips_at(g.positions, g.frame_time, start, frames, g.frame_time)
+
+
+def _hips_at(positions: np.ndarray, frame_time: float, start: float, frames: int,
+             crowd_frame_time: float) -> np.ndarray:
+    """(frames, 2) hips (x, z) of positions (F, 21, 3) starting at `start` seconds,
+    sampled at the crowd's frames: standing at its first frame before, its last after."""
+    t = np.arange(frames) * crowd_frame_time - start
+    j = np.clip(np.round(t / frame_time).astype(int), 0, positions.shape[0] - 1)
+    return positions[j][:, 0, [0, 2]].astype(np.float64)
+
+
+def _shortfall(d: np.ndarray, min_distance: float) -> Tuple[int, float]:
+    """(frames closer than min_distance, how much closer at worst) of distances (F,)."""
+    return int((d < min_distance).sum()), float(max(0.0, min_distance - d.min()))
+
+
+def separate_walks(agents: Sequence[Agent], motions: List, walk, seed: int,
+                   min_distance: float = MIN_DISTANCE, redraws: int = REDRAWS,
+                   rounds: int = REDRAW_ROUNDS) -> List:
+    """`motions` with the walks of agents whose hips come closer than `min_distance` to
+    another's drawn again: ``walk(k, seed)`` makes agent k's walk; of its `redraws` other
+    seeds, the walk that is closer than that in the fewest frames (then by the least) is
+    kept, if better than the one it had. Agents are taken worst first; `rounds` passes."""
+    motions = list(motions)
+    hips, _ = _hips_tracks(agents, motions)
+    frames = hips.shape[1]
+
+    def clearance(k, h):
+        d = np.linalg.norm(np.delete(hips, k, axis=0) - h[None], axis=2).min(axis=0)
+        return _shortfall(d, min_distance)
+
+    for r in range(rounds):
+        bad = [(clearance(k, hips[k]), k) for k in range(len(agents))]
+        bad = sorted((c, k) for c, k in bad if c[0] > 0)
+        if not bad:
+            break
+        for _, k in reversed(bad):          # the worst first
+            best, best_c = None, clearance(k, hips[k])
+            if best_c[0] == 0:              # cleared by redrawing its neighbour
+                continue
+            for t in range(redraws):
+                g = walk(k, seed + 7919 * k + 104729 * (1 + t + r * redraws))
+                h = _hips_of(g, agents[k].delay, frames)
+                c = clearance(k, h)
+                if c < best_c:
+                    best, best_c, best_h = g, c, h
+                    if c[0] == 0:
+                        break
+            if best is not None:
+                motions[k], hips[k] = best, best_h
+    return motions
+
+
+def _walk_agent(library: Library, a: Agent, p: Plan, seed: int, action: str, ground
+                ) -> "synthesis.GeneratedMotion":
+    """One agent walked along its planned track, retimed to the plan."""
+    path, t_at = _track_path(p)
+    if len(path) < 2 or np.linalg.norm(path[-1] - path[0]) < 1e-3:
+        path = np.stack([a.route[0], a.route[0] + 0.01 * (a.route[1] - a.route[0])])
+        t_at = np.array([0.0, 1.0])
+    marks = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    # the plan's speed at each metre of its track: where it slowed, the walk slows
+    dts = np.maximum(np.diff(t_at), 1e-6)
+    v_seg = np.diff(marks) / dts
+
+    def profile(walked, marks=marks, v_seg=v_seg, vmax=p.speed):
+        j = int(np.clip(np.searchsorted(marks, walked, side="right") - 1, 0, len(v_seg) - 1))
+        return float(np.clip(v_seg[j], 0.3 * vmax, 1.15 * vmax))
+
+    g = synthesis.generate_motion(library, style=a.style, seed=seed, path=path,
+                                  action=action, speed=profile, ground=ground,
+                                  style_changes=a.style_changes,
+                                  path_lookahead=TRACK_LOOKAHEAD)
+    return retime_to_plan(g, path, marks, t_at)
 
 
 #: the retiming to a plan plays the walk at most RETIME_LIMIT times faster, and at most
@@ -279,6 +366,9 @@ def retime_to_plan(motion, path: np.ndarray, marks: np.ndarray, t_at: np.ndarray
     from . import footclean
     both = footclean.planted_mask(pos, ft, motion.primitives).all(axis=1)
     for k in range(1, n_out):
+        if k * ft >= end_t:      # the plan has ended: what is left of the walk plays on
+            tau[k] = min(tau[k - 1] + ft, src_t[-1])        # (not crept through slowly)
+            continue
         want_s = np.interp(k * ft, t_at, marks)             # where the plan is now
         want_tau = np.interp(want_s, sigma, src_t)          # when the walk is there
         ahead = (tau[k - 1] + lo) - want_tau      # seconds the walk would be ahead of the plan
@@ -309,11 +399,7 @@ def closest_approach(motions: Sequence[Tuple[np.ndarray, float, float]]) -> Tupl
     ft = motions[0][1]
     end = max(start + pos.shape[0] * ft for pos, _, start in motions)
     frames = int(math.ceil(end / ft))
-    hips = np.empty((len(motions), frames, 2))
-    for i, (pos, f, start) in enumerate(motions):
-        t = np.arange(frames) * ft - start
-        j = np.clip(np.round(t / f).astype(int), 0, pos.shape[0] - 1)
-        hips[i] = pos[j][:, 0, [0, 2]]
+    hips = np.stack([_hips_at(pos, f, start, frames, ft) for pos, f, start in motions])
     best = np.full(frames, np.inf)
     for i in range(len(motions) - 1):
         d = np.linalg.norm(hips[i + 1:] - hips[i][None], axis=2).min(axis=0)
