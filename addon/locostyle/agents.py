@@ -234,7 +234,7 @@ def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[
     walk = lambda k, s: _walk_agent(library, agents[k], plans[k], s, action, ground)  # noqa: E731
     out = [walk(k, seed + 7919 * k) for k in range(len(agents))]
     if min_distance is not None and len(out) > 1:
-        out = separate_walks(agents, out, walk, seed, float(min_distance))
+        out = separate_walks(agents, out, walk, seed, float(min_distance), plans=plans)
     return out
 
 
@@ -271,29 +271,52 @@ def _shortfall(d: np.ndarray, min_distance: float) -> Tuple[int, float]:
 
 def separate_walks(agents: Sequence[Agent], motions: List, walk, seed: int,
                    min_distance: float = MIN_DISTANCE, redraws: int = REDRAWS,
-                   rounds: int = REDRAW_ROUNDS) -> List:
+                   rounds: int = REDRAW_ROUNDS, plans: Optional[Sequence[Plan]] = None,
+                   budget: Optional[int] = None) -> List:
     """`motions` with the walks of agents whose hips come closer than `min_distance` to
     another's drawn again: ``walk(k, seed)`` makes agent k's walk; of its `redraws` other
     seeds, the walk that is closer than that in the fewest frames (then by the least) is
-    kept, if better than the one it had. Agents are taken worst first; `rounds` passes."""
+    kept, if better than the one it had. Agents are taken worst first; `rounds` passes;
+    at most `budget` walks drawn in all (default: one per agent, at least 4 x `redraws`).
+    With `plans`, an agent whose plan itself comes that close is left as it is (no draw
+    can follow a plan better than the plan)."""
     motions = list(motions)
-    hips, _ = _hips_tracks(agents, motions)
+    n = len(agents)
+    hips, ft = _hips_tracks(agents, motions)
     frames = hips.shape[1]
+    budget = max(n, 4 * redraws) if budget is None else int(budget)
+    lo, hi = hips.min(axis=1), hips.max(axis=1)
 
-    def clearance(k, h):
-        d = np.linalg.norm(np.delete(hips, k, axis=0) - h[None], axis=2).min(axis=0)
+    def clearance(k, h, tracks=hips, lo=lo, hi=hi):
+        a, b = h.min(axis=0) - min_distance, h.max(axis=0) + min_distance
+        near = np.flatnonzero(np.all(lo <= b, axis=1) & np.all(hi >= a, axis=1))
+        near = near[near != k]
+        if near.size == 0:
+            return 0, 0.0
+        d = np.linalg.norm(tracks[near] - h[None], axis=2).min(axis=0)
         return _shortfall(d, min_distance)
 
+    tight = np.zeros(n, bool)
+    if plans is not None:
+        t = np.arange(frames) * ft
+        planned = np.stack([np.stack([np.interp(t, p.times, p.positions[:, 0]),
+                                      np.interp(t, p.times, p.positions[:, 1])], 1) for p in plans])
+        plo, phi = planned.min(axis=1), planned.max(axis=1)
+        tight = np.array([clearance(k, planned[k], planned, plo, phi)[0] > 0 for k in range(n)])
+
     for r in range(rounds):
-        bad = [(clearance(k, hips[k]), k) for k in range(len(agents))]
+        bad = [(clearance(k, hips[k]), k) for k in range(n) if not tight[k]]
         bad = sorted((c, k) for c, k in bad if c[0] > 0)
-        if not bad:
+        if not bad or budget <= 0:
             break
         for _, k in reversed(bad):          # the worst first
             best, best_c = None, clearance(k, hips[k])
             if best_c[0] == 0:              # cleared by redrawing its neighbour
                 continue
             for t in range(redraws):
+                if budget <= 0:
+                    break
+                budget -= 1
                 g = walk(k, seed + 7919 * k + 104729 * (1 + t + r * redraws))
                 h = _hips_of(g, agents[k].delay, frames)
                 c = clearance(k, h)
@@ -303,6 +326,7 @@ def separate_walks(agents: Sequence[Agent], motions: List, walk, seed: int,
                         break
             if best is not None:
                 motions[k], hips[k] = best, best_h
+                lo[k], hi[k] = best_h.min(axis=0), best_h.max(axis=0)
     return motions
 
 
