@@ -90,7 +90,7 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
              seed: int = 0, steps: int = 10, spacing: float = 1.5, duration: float = 0.0,
              curve: bpy.types.Object | str | None = None, area: tuple[float, float] = (10.0, 10.0),
              time_offset: int = 0, variation: float = 0.0, lanes: int = 0, body: bool = True, bake: bool = True,
-             remove_drivers: bool = False, action: str = "walk", frame_start: int = 1, name: str = "LS",
+             remove_drivers: bool = False, key_tolerance: float = 0.0, action: str = "walk", frame_start: int = 1, name: str = "LS",
              collection: bpy.types.Collection | None = None, motion_source=None, skeleton=None,
              progress=None, avoid: bool = False, radius: float = 0.35,
              speed: tuple[float, float] | None = None,
@@ -107,7 +107,9 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
     ``spacing`` behind); the path's length decides how long they walk.
     steps: walk steps per character (or ``duration`` in seconds when > 0).
     bake: bake to actions with LocoStyle's fast bake; ``remove_drivers`` then deletes
-    the joint empties and constraints.
+    the joint empties and constraints; ``key_tolerance`` (metres, e.g. 0.001) > 0 bakes
+    reduced Bezier keys that keep every joint within it of the per-frame bake (0: a key
+    on every frame).
     avoid: along a curve, plan the characters together so that none walks through another
     (reciprocal avoidance, ``locostyle.agents``), ``radius`` metres of personal space each;
     speed: (min, max) walking speeds in m/s, one drawn per character (within its style's
@@ -153,7 +155,8 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
     settings = crowd.CrowdSettings(styles=styles, count=count, steps=steps, duration=duration, seed=seed,
                                    layout=layout, spacing=spacing, area=tuple(area), curve=curve_name,
                                    frame_start=frame_start, time_offset=time_offset, variation=variation, lanes=lanes,
-                                   body=body, bake=bake, remove_drivers=remove_drivers, name=name,
+                                   body=body, bake=bake, remove_drivers=remove_drivers,
+                                   key_tolerance=key_tolerance, name=name,
                                    avoid=avoid, radius=radius,
                                    speed=tuple(speed) if speed is not None else None,
                                    routes=[r.name if isinstance(r, bpy.types.Object) else str(r)

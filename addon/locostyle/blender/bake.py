@@ -49,15 +49,24 @@ def pose_to_basis(obj: bpy.types.Object, pose: np.ndarray) -> np.ndarray:
 
 
 def write_basis_action(obj: bpy.types.Object, basis: np.ndarray, frame_start: int, name: str | None = None,
-                       location_tol: float | None = None) -> bpy.types.Action:
-    """An action keying location and quaternion rotation of every bone from ``basis``."""
+                       location_tol: float | None = None, key_tolerance: float = 0.0) -> bpy.types.Action:
+    """An action keying location and quaternion rotation of every bone from ``basis``.
+
+    ``key_tolerance`` 0: a linear key on every frame (a channel that does not move gets
+    one).  Greater than 0 (metres): key reduction (``reduce_keys``): only the Bezier
+    keys needed to keep every bone head and tail within that distance of the per-frame
+    bake at every frame, as Blender plays the curves."""
     size = arm.skeleton_size(arm.rest_matrices(obj)[:, :3, 3])
     location_tol = 1e-6 * size if location_tol is None else location_tol
     quats = keys.continuous_quaternions(matrices_to_quaternions(basis[:, :, :3, :3]))
     loc = basis[:, :, :3, 3]
     action = compat.new_action(name or f"{obj.name}_baked", obj)
-    for j, pb in enumerate(obj.pose.bones):
+    for pb in obj.pose.bones:
         pb.rotation_mode = 'QUATERNION'
+    if key_tolerance > 0:
+        reduce_keys(obj, action, loc, quats, frame_start, key_tolerance)
+        return action
+    for j, pb in enumerate(obj.pose.bones):
         path = pb.path_from_id()
         for i in range(3):
             keys.write_curve(action, path + ".location", i, loc[:, j, i], frame_start, pb.name, location_tol)
@@ -66,11 +75,77 @@ def write_basis_action(obj: bpy.types.Object, basis: np.ndarray, frame_start: in
     return action
 
 
+def bone_rig(obj: bpy.types.Object):
+    """The armature's rest pose for the core's forward kinematics (``keyreduce.BoneRig``)."""
+    from .. import keyreduce
+
+    lengths = np.array([b.length for b in obj.data.bones], dtype=np.float64)
+    return keyreduce.BoneRig(rest=arm.rest_matrices(obj), parents=[int(p) for p in arm.bone_parent_indices(obj)],
+                             lengths=lengths)
+
+
+def reduce_keys(obj: bpy.types.Object, action: bpy.types.Action, loc: np.ndarray, quats: np.ndarray,
+                frame_start: int, tolerance: float = 0.001, max_rounds: int = 20) -> dict:
+    """Write the bone channels ``loc`` (F, B, 3) and ``quats`` (F, B, 4) to ``action``
+    with key reduction: the core (``locostyle.keyreduce``) picks the keys, then the
+    curves Blender made are evaluated at every frame (``FCurve.evaluate``), run through
+    forward kinematics against the per-frame channels, and keys are added where a head
+    or tail strays more than ``tolerance`` metres (in the world: the object's scale is
+    taken into account), until none does.  Returns the figures (also stored on the
+    action as ``locostyle_keys``, ``locostyle_keys_per_frame``, ``locostyle_max_error_mm``)."""
+    from .. import keyreduce
+
+    n_frames, n_bones = loc.shape[:2]
+    channels = np.concatenate([loc, quats], axis=2).reshape(n_frames, 7 * n_bones).astype(np.float64)
+    # the key values are stored as float32: reduce what Blender will hold
+    channels = channels.astype(np.float32).astype(np.float64)
+    rig = bone_rig(obj)
+    scale = float(np.linalg.norm(np.array(obj.matrix_world)[:3, :3], axis=0).max())
+    tol = tolerance / max(scale, 1e-9)
+    influence = keyreduce.bone_influence(rig.parents)
+    tolerances = keyreduce.channel_tolerances(rig, tol)
+    points = lambda c: keyreduce.bone_points(rig, c)  # noqa: E731
+    # a margin for float32 keys and Blender's own Bezier solver
+    model = keyreduce.reduce_pose(channels, points, influence, tolerances, 0.95 * tol)
+    slopes = np.stack([keyreduce.slopes_of(channels[:, c]) for c in range(channels.shape[1])], axis=1)
+    paths = []
+    for pb in obj.pose.bones:
+        path = pb.path_from_id()
+        paths += [(path + ".location", i, pb.name) for i in range(3)]
+        paths += [(path + ".rotation_quaternion", i, pb.name) for i in range(4)]
+    kept = model.kept
+    frames = np.arange(n_frames)
+    reference = points(channels)
+    curves = [None] * len(paths)
+    dirty = range(len(paths))
+    for last in [False] * max_rounds + [True]:
+        for c in dirty:
+            path, index, group = paths[c]
+            k = kept[c]
+            curves[c] = keys.write_bezier_curve(action, path, index, frame_start + k, channels[k, c], slopes[k, c], group)
+        played = keys.evaluate_curves(curves, frame_start + frames)
+        if last:
+            break
+        new, added = keyreduce.refine(channels, kept, played, reference, points, influence, tolerances, 0.95 * tol)
+        if not added:
+            break
+        dirty = [c for c in range(len(paths)) if len(new[c]) != len(kept[c])]
+        kept = new
+    error = float(keyreduce.point_errors(reference, points(played)).max(initial=0.0)) * scale
+    figures = {"keys": int(sum(len(k) for k in kept)), "keys_per_frame": int(model.keys_per_frame),
+               "max_error_mm": 1000.0 * error}
+    action["locostyle_keys"] = figures["keys"]
+    action["locostyle_keys_per_frame"] = figures["keys_per_frame"]
+    action["locostyle_max_error_mm"] = figures["max_error_mm"]
+    return figures
+
+
 def bake_armatures(objects: Sequence[bpy.types.Object], frame_start: int | None = None,
                    frame_end: int | None = None, remove_constraints: bool = False,
-                   progress: Callable[[float], None] | None = None) -> list[bpy.types.Action]:
+                   progress: Callable[[float], None] | None = None,
+                   key_tolerance: float = 0.0) -> list[bpy.types.Action]:
     """Bake the evaluated pose (constraints included) of every armature to a new
-    action assigned to it.  With ``remove_constraints`` the LocoStyle constraints
+    action assigned to it (``key_tolerance`` > 0: reduced keys, see ``write_basis_action``).  With ``remove_constraints`` the LocoStyle constraints
     ("LS ..." names) are deleted afterwards, so the action alone gives the motion."""
     scene = bpy.context.scene
     frame_start = scene.frame_start if frame_start is None else frame_start
@@ -85,7 +160,7 @@ def bake_armatures(objects: Sequence[bpy.types.Object], frame_start: int | None 
     poses = sample_pose_matrices(objects, frame_start, frame_end, progress)
     actions = []
     for obj, pose in zip(objects, poses):
-        action = write_basis_action(obj, pose_to_basis(obj, pose), frame_start)
+        action = write_basis_action(obj, pose_to_basis(obj, pose), frame_start, key_tolerance=key_tolerance)
         compat.assign_action(obj, action)
         if remove_constraints:
             for pb in obj.pose.bones:
@@ -173,7 +248,8 @@ def solved_basis(obj: bpy.types.Object, positions_y_up: np.ndarray, offsets: np.
 
 def bake_solved(obj: bpy.types.Object, root: bpy.types.Object, joint_names: Sequence[str],
                 offsets: np.ndarray, parents: Sequence[int], remove_constraints: bool = False,
-                positions: np.ndarray | None = None, frame_start: int = 1) -> bpy.types.Action:
+                positions: np.ndarray | None = None, frame_start: int = 1,
+                key_tolerance: float = 0.0) -> bpy.types.Action:
     """Bake one LocoStyle character without stepping frames: read its joint empties'
     keys (or take ``positions`` (F, J, 3), Blender axes, the root's space, from
     ``frame_start``), fit rotations in C, add the translations that make every joint
@@ -186,7 +262,7 @@ def bake_solved(obj: bpy.types.Object, root: bpy.types.Object, joint_names: Sequ
     local = np.linalg.inv(np.array(obj.matrix_parent_inverse) @ np.array(obj.matrix_basis))
     positions = positions @ local[:3, :3].T + local[:3, 3]
     basis = solved_basis(obj, arm.to_y_up(positions), offsets, parents)
-    action = write_basis_action(obj, basis, start)
+    action = write_basis_action(obj, basis, start, key_tolerance=key_tolerance)
     compat.assign_action(obj, action)
     for pb in obj.pose.bones:
         for con in [c for c in pb.constraints if c.name.startswith("LS ")]:

@@ -347,6 +347,7 @@ class CrowdSettings:
     body: bool = True
     bake: bool = True
     remove_drivers: bool = False
+    key_tolerance: float = 0.0       # bake: 0 = a key per frame, else reduced keys within this (m)
     name: str = "LS"
     avoid: bool = False              # along a curve: plan the characters together (ORCA)
     radius: float = 0.35             # ... each one's personal space (m)
@@ -485,7 +486,7 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
         set_scene_timing(scene, frame_time, last - settings.frame_start + 1, settings.frame_start)
     if settings.bake and characters:
         bake_characters(characters, settings.frame_start, last, settings.remove_drivers, progress,
-                        direct_positions)
+                        direct_positions, key_tolerance=settings.key_tolerance)
     return characters
 
 
@@ -509,10 +510,11 @@ def plan_along_paths(source: MotionSource, paths, styles, speeds, settings: Crow
 
 def bake_characters(characters: Sequence[rig.Character], frame_start: int, frame_end: int,
                     remove_drivers: bool = False, progress: Callable[[str, float], None] | None = None,
-                    positions: dict | None = None) -> list:
+                    positions: dict | None = None, key_tolerance: float = 0.0) -> list:
     """Bake characters: those on a shared T-pose skeleton (crowds) from their empties'
     keys with rotations fitted in C (no frame stepping), the others by stepping the
-    frames once for all of them; optionally delete their empties afterwards."""
+    frames once for all of them; optionally delete their empties afterwards.
+    ``key_tolerance`` > 0 (metres): reduced Bezier keys within it (``bake.reduce_keys``)."""
     objects = [bpy.data.objects[c.armature] for c in characters]
     t0 = time.perf_counter()
     solved = [o for o in objects if "locostyle_offsets" in o.data]
@@ -526,12 +528,14 @@ def bake_characters(characters: Sequence[rig.Character], frame_start: int, frame
             given, start = (positions or {}).get(obj.name, (None, frame_start))
             actions.append(bake_mod.bake_solved(obj, bpy.data.objects[c.root], names, offsets,
                                                 list(data["locostyle_parents"]), remove_drivers,
-                                                positions=given, frame_start=start))
+                                                positions=given, frame_start=start,
+                                                key_tolerance=key_tolerance))
             if progress and k % 10 == 0:
                 progress("baking", k / len(objects))
     if stepped:
         actions += bake_mod.bake_armatures(stepped, frame_start, frame_end, remove_constraints=remove_drivers,
-                                           progress=(lambda f: progress("baking", f)) if progress else None)
+                                           progress=(lambda f: progress("baking", f)) if progress else None,
+                                           key_tolerance=key_tolerance)
     if remove_drivers:
         rig.remove_drivers_of(characters)
     if progress:

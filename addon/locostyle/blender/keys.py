@@ -12,6 +12,7 @@ import numpy as np
 from . import compat
 
 LINEAR = 1  # the enum value of 'LINEAR' in FCurveKeyframePoints.interpolation
+BEZIER = 2  # ... of 'BEZIER'
 
 
 def new_action(obj: bpy.types.ID, name: str) -> bpy.types.Action:
@@ -52,6 +53,42 @@ def write_curve(action: bpy.types.Action, data_path: str, index: int, values: np
     points.foreach_set("handle_left", flat)
     points.foreach_set("handle_right", flat)
     return fcurve
+
+
+def write_bezier_curve(action: bpy.types.Action, data_path: str, index: int, frames: np.ndarray,
+                       values: np.ndarray, slopes: np.ndarray, group: str | None = None) -> bpy.types.FCurve:
+    """One F-Curve of Bezier keys at ``frames`` with ``values`` and aligned handles on
+    the tangent ``slopes`` (value per frame), a third of the way to each neighbouring
+    key (``locostyle.keyreduce.key_handles``): what key reduction writes.  An existing
+    curve for the same channel is emptied first."""
+    from .. import keyreduce
+
+    fcurve = compat.find_fcurve(action, data_path, index)
+    if fcurve is None:
+        fcurve = compat.new_fcurve(action, data_path, index, group or "")
+    else:
+        fcurve.keyframe_points.clear()
+    frames = np.asarray(frames, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
+    left, right = keyreduce.key_handles(frames, values, slopes)
+    n = len(frames)
+    points = fcurve.keyframe_points
+    points.add(n)
+    points.foreach_set("co", np.stack([frames, values], axis=1).astype(np.float32).ravel())
+    points.foreach_set("interpolation", np.full(n, BEZIER, dtype=np.int8))
+    # (foreach_set does not set handle types: one assignment per key, about 1 us each;
+    # before the handles, since a type change realigns them)
+    for point in points:
+        point.handle_left_type = point.handle_right_type = 'ALIGNED'
+    points.foreach_set("handle_left", left.astype(np.float32).ravel())
+    points.foreach_set("handle_right", right.astype(np.float32).ravel())
+    return fcurve
+
+
+def evaluate_curves(fcurves, frames: np.ndarray) -> np.ndarray:
+    """(F, C) values Blender plays for each F-Curve at each frame (``FCurve.evaluate``)."""
+    frames = [float(f) for f in frames]
+    return np.array([[fc.evaluate(f) for fc in fcurves] for f in frames], dtype=np.float64)
 
 
 def write_curves(action: bpy.types.Action, curves: Iterable[tuple[str, int, str, np.ndarray]],
