@@ -114,7 +114,11 @@ done:
     return result;
 }
 
-static PyObject *entry_tuple(const ls_tensor *e)
+/* One tensor as (name, dtype, shape, bytearray); the bytearray is allocated but not
+ * filled (its bytes are copied later with the GIL released: first-touch page faults
+ * of a large library would otherwise stall every other Python thread, such as
+ * Blender's user interface while a worker opens a library). */
+static PyObject *entry_tuple(const ls_tensor *e, char **data_out)
 {
     PyObject *shape = PyTuple_New(e->ndim);
     if (!shape) return NULL;
@@ -126,11 +130,12 @@ static PyObject *entry_tuple(const ls_tensor *e)
         }
         PyTuple_SetItem(shape, d, v);
     }
-    PyObject *data = PyByteArray_FromStringAndSize((const char *)e->data, (Py_ssize_t)e->nbytes);
+    PyObject *data = PyByteArray_FromStringAndSize(NULL, (Py_ssize_t)e->nbytes);
     if (!data) {
         Py_DECREF(shape);
         return NULL;
     }
+    *data_out = PyByteArray_AsString(data);
     return Py_BuildValue("(siNN)", e->name, e->dtype, shape, data);
 }
 
@@ -159,15 +164,30 @@ static PyObject *py_store_load(PyObject *module, PyObject *args)
         ls_store_free(s);
         return NULL;
     }
+    char **dst = PyMem_Calloc((size_t)(n > 0 ? n : 1), sizeof(char *));
+    if (!dst) {
+        Py_DECREF(list);
+        ls_store_free(s);
+        return PyErr_NoMemory();
+    }
     for (int i = 0; i < n; i++) {
-        PyObject *item = entry_tuple(ls_store_entry(s, i));
+        PyObject *item = entry_tuple(ls_store_entry(s, i), &dst[i]);
         if (!item) {
+            PyMem_Free(dst);
             Py_DECREF(list);
             ls_store_free(s);
             return NULL;
         }
         PyList_SetItem(list, i, item);
     }
+    /* the bytearrays are ours alone until returned: fill them without the GIL */
+    Py_BEGIN_ALLOW_THREADS
+    for (int i = 0; i < n; i++) {
+        const ls_tensor *e = ls_store_entry(s, i);
+        if (e->nbytes) memcpy(dst[i], e->data, e->nbytes);
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_Free(dst);
     size_t ml;
     const char *meta = ls_store_metadata(s, &ml);
     PyObject *meta_str = PyUnicode_DecodeUTF8(meta, (Py_ssize_t)ml, "strict");

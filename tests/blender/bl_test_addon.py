@@ -6,7 +6,8 @@ import blutil
 
 OPERATORS = ("import_bvh", "library_open", "train", "add_style", "generate", "bake", "batch", "bone_map_fill",
              "apply_to_armature", "export_bvh", "export_fbx")
-PANELS = ("VIEW3D_PT_locostyle_library", "VIEW3D_PT_locostyle_train", "VIEW3D_PT_locostyle_generate",
+PANELS = ("VIEW3D_PT_locostyle_library", "VIEW3D_PT_locostyle_train", "VIEW3D_PT_locostyle_train_library",
+          "VIEW3D_PT_locostyle_train_style", "VIEW3D_PT_locostyle_generate", "VIEW3D_PT_locostyle_generate_bake",
           "VIEW3D_PT_locostyle_crowd", "VIEW3D_PT_locostyle_armature", "VIEW3D_PT_locostyle_bake")
 
 

@@ -33,17 +33,12 @@ def _menu_import(self, context):
 @persistent
 def _on_load_post(_dummy) -> None:
     """After a .blend is opened, refresh the style list from its library file."""
-    import os
-
-    from . import crowd, operators
+    from . import library_load
 
     for scene in bpy.data.scenes:
         settings = getattr(scene, "locostyle", None)
-        if settings is not None and settings.library_path and os.path.isfile(bpy.path.abspath(settings.library_path)):
-            try:
-                operators.refresh_styles(settings, crowd.load_library(settings.library_path))
-            except (OSError, ValueError):
-                settings.library_info = "library file could not be read"
+        if settings is not None and settings.library_path:
+            library_load.start(settings, settings.library_path)
 
 
 def register() -> None:
@@ -62,8 +57,9 @@ def register() -> None:
 
 def unregister() -> None:
     """Remove everything ``register()`` added; cancel running jobs; forget libraries."""
-    from . import crowd, jobs, properties
+    from . import crowd, jobs, library_load, properties
 
+    library_load.cancel()
     jobs.cancel_all()
     crowd.forget_libraries()
     if _on_load_post in bpy.app.handlers.load_post:

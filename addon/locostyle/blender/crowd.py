@@ -43,6 +43,14 @@ def load_library(path: str):
     return _LIBRARIES[key]
 
 
+def remember_library(path: str, lib) -> None:
+    """Put a library read elsewhere (the worker of ``library_load``) into the cache."""
+    path = os.path.abspath(bpy.path.abspath(str(path)))
+    for old in [k for k in _LIBRARIES if k[0] == path]:
+        del _LIBRARIES[old]
+    _LIBRARIES[(path, os.path.getmtime(path))] = lib
+
+
 def forget_libraries() -> None:
     """Drop the cached libraries (on unregister)."""
     _LIBRARIES.clear()
@@ -487,7 +495,101 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
     if settings.bake and characters:
         bake_characters(characters, settings.frame_start, last, settings.remove_drivers, progress,
                         direct_positions, key_tolerance=settings.key_tolerance)
+    tidy_up(characters, collection)
     return characters
+
+
+# ---------------------------------------------------------------- a tidy scene
+
+HELPERS_SUFFIX = "_helpers"
+
+
+def helpers_collection(collection: bpy.types.Collection, create: bool = True) -> bpy.types.Collection | None:
+    """The child collection of a crowd's collection that holds its helpers (root,
+    joint and pole empties)."""
+    for child in collection.children:
+        if child.get("locostyle_helpers"):
+            return child
+    if not create:
+        return None
+    helpers = bpy.data.collections.new(collection.name + HELPERS_SUFFIX)
+    helpers["locostyle_helpers"] = 1
+    collection.children.link(helpers)
+    return helpers
+
+
+def _layer_collections(layer_collection, found=None) -> list:
+    found = [] if found is None else found
+    found.append(layer_collection)
+    for child in layer_collection.children:
+        _layer_collections(child, found)
+    return found
+
+
+def all_helper_collections() -> list[bpy.types.Collection]:
+    """Every LocoStyle helpers collection of the file."""
+    return [c for c in bpy.data.collections if c.get("locostyle_helpers")]
+
+
+def set_helpers_visible(visible: bool, view_layer=None) -> int:
+    """Show or hide (in the viewport, and so in the Dope Sheet and Graph Editor) and make
+    (un)selectable every helpers collection; returns how many there are."""
+    view_layer = view_layer or bpy.context.view_layer
+    helpers = all_helper_collections()
+    names = {c.name for c in helpers}
+    for lc in _layer_collections(view_layer.layer_collection):
+        if lc.collection.name in names:
+            lc.hide_viewport = not visible
+    for c in helpers:
+        c.hide_select = not visible
+    return len(helpers)
+
+
+def helpers_visible(view_layer=None) -> bool:
+    """Whether any helpers collection is shown in the view layer."""
+    view_layer = view_layer or bpy.context.view_layer
+    names = {c.name for c in all_helper_collections()}
+    return any(not lc.hide_viewport for lc in _layer_collections(view_layer.layer_collection)
+               if lc.collection.name in names)
+
+
+def tidy_up(characters: Sequence[rig.Character], collection: bpy.types.Collection) -> None:
+    """After generating: the helpers (root, joint and pole empties) move to the crowd's
+    hidden, unselectable helpers collection, so the viewport shows no empties and no
+    relationship lines and the Dope Sheet lists no helper; the new armatures are the
+    selection and the first is active (the Graph Editor shows its channels)."""
+    if not characters:
+        return
+    helpers = helpers_collection(collection)
+    for character in characters:
+        for name in [character.root, *character.targets]:
+            obj = bpy.data.objects.get(name)
+            if obj is None:
+                continue
+            if helpers not in list(obj.users_collection):
+                helpers.objects.link(obj)
+            for other in list(obj.users_collection):
+                if other != helpers:
+                    other.objects.unlink(obj)
+    view_layer = bpy.context.view_layer
+    for lc in _layer_collections(view_layer.layer_collection):
+        if lc.collection == helpers:
+            lc.hide_viewport = True
+    helpers.hide_select = True
+    select_only([bpy.data.objects[c.armature] for c in characters], view_layer)
+
+
+def select_only(objects: Sequence[bpy.types.Object], view_layer=None) -> None:
+    """Make ``objects`` the selection of the view layer, the first one active."""
+    view_layer = view_layer or bpy.context.view_layer
+    for obj in view_layer.objects:
+        if obj.select_get(view_layer=view_layer):
+            obj.select_set(False, view_layer=view_layer)
+    for obj in objects:
+        if obj.name in view_layer.objects:
+            obj.select_set(True, view_layer=view_layer)
+    if objects and objects[0].name in view_layer.objects:
+        view_layer.objects.active = objects[0]
 
 
 def plan_along_paths(source: MotionSource, paths, styles, speeds, settings: CrowdSettings):

@@ -38,6 +38,7 @@ def refresh_styles(settings, lib) -> None:
     """Copy the library's styles and summary into the panel's list."""
     info = lib.info()
     details = info.get("style_details", {})
+    active = settings.styles[settings.style_index].name if 0 <= settings.style_index < len(settings.styles) else None
     settings.styles.clear()
     for name in lib.styles:
         item = settings.styles.add()
@@ -45,6 +46,8 @@ def refresh_styles(settings, lib) -> None:
         examples = [os.path.basename(str(e)) for e in details.get(name, {}).get("examples", [])]
         item.clips = ", ".join(examples)
         item.n_clips = len(examples)
+    names = list(lib.styles)
+    settings.style_index = names.index(active) if active in names else 0
     prims = info.get("primitives", {})
     settings.library_info = (f"{len(info.get('joints', []))} joints, actions {', '.join(info.get('actions', []))}, "
                              f"{len(prims)} primitives, {sum(p.get('instances', 0) for p in prims.values())} clips, "
@@ -53,7 +56,7 @@ def refresh_styles(settings, lib) -> None:
 
 # ---------------------------------------------------------------- import
 
-UNIT_ITEMS = [('AUTO', "Automatic", "Centimetres to metres when the skeleton is taller than 3 units"),
+UNIT_ITEMS = [('AUTO', "Automatic", "Centimetres to metres when the skeleton is taller than 3 file units"),
               ('CM', "Centimetres", "File units are centimetres: scale by 0.01"),
               ('M', "Metres", "Keep the file units")]
 
@@ -77,26 +80,31 @@ class LOCOSTYLE_OT_import_bvh(bpy.types.Operator, ImportHelper):
     bl_options = {'REGISTER', 'UNDO', 'PRESET'}
 
     filename_ext = ".bvh"
-    filter_glob: StringProperty(default="*.bvh", options={'HIDDEN'})
-    files: CollectionProperty(type=bpy.types.OperatorFileListElement, options={'HIDDEN', 'SKIP_SAVE'})
-    directory: StringProperty(subtype='DIR_PATH', options={'HIDDEN', 'SKIP_SAVE'})
+    filter_glob: StringProperty(default="*.bvh", options={'HIDDEN'}, description="File name filter of the browser")
+    files: CollectionProperty(type=bpy.types.OperatorFileListElement, options={'HIDDEN', 'SKIP_SAVE'},
+                              name="Files", description="The BVH files chosen in the file browser")
+    directory: StringProperty(subtype='DIR_PATH', options={'HIDDEN', 'SKIP_SAVE'}, name="Folder",
+                              description="Folder of the chosen files")
     import_as: EnumProperty(name="Import as", items=[('ARMATURE', "Armature", "An animated armature"),
                                                      ('EMPTIES', "Empties", "One empty per joint (positions)")],
-                            default='ARMATURE')
-    units: EnumProperty(name="Units", items=UNIT_ITEMS, default='AUTO')
-    y_up: BoolProperty(name="Y up to Z up", default=True)
+                            default='ARMATURE', description="What the motion is put on")
+    units: EnumProperty(name="Units", items=UNIT_ITEMS, default='AUTO',
+                        description="The file's length unit (Blender works in metres)")
+    y_up: BoolProperty(name="Y up to Z up", default=True,
+                       description="Turn the file's Y-up axes into Blender's Z up")
     rotation_mode: EnumProperty(name="Rotation", items=[('XYZ', "Euler XYZ", "Three curves per bone"),
                                                         ('QUATERNION', "Quaternion", "Four curves per bone")],
-                                default='XYZ')
+                                default='XYZ', description="How bone rotations are keyed")
     # (not named "keys": that would hide bpy_struct.keys() on the operator)
     key_layout: EnumProperty(name="Keys",
                              items=[('KEYFRAMES', "Keyframes", "One linear keyframe per frame (editable)"),
                                     ('SAMPLES', "Samples", "Sampled points: the same values, 4.5 times less "
                                      "memory, faster; Graph Editor > Key > Un-Bake makes keyframes")],
-                             default='KEYFRAMES')
+                             default='KEYFRAMES', description="How the animation is stored")
     whole_folder: BoolProperty(name="Whole folder", default=False, description="Import every .bvh of the folder")
-    spacing: FloatProperty(name="Spacing", default=0.0, min=0.0, description="Spread folder imports along X")
-    frame_start: IntProperty(name="Start frame", default=1)
+    spacing: FloatProperty(name="Spacing", default=0.0, min=0.0, unit='LENGTH',
+                           description="Spread folder imports along X, this far apart (metres)")
+    frame_start: IntProperty(name="Start frame", default=1, description="Frame of the file's first frame")
 
     def _paths(self) -> list[str]:
         if self.whole_folder:
@@ -152,20 +160,28 @@ def menu_import(self, context):
 # ---------------------------------------------------------------- library
 
 class LOCOSTYLE_OT_library_open(bpy.types.Operator, ImportHelper):
-    """Open a LocoStyle style library"""
+    """Open a LocoStyle style library (.lsl): it is read in the background and its styles fill the list"""
     bl_idname = "locostyle.library_open"
     bl_label = "Open Library"
     filename_ext = ".lsl"
-    filter_glob: StringProperty(default="*", options={'HIDDEN'})
+    filter_glob: StringProperty(default="*", options={'HIDDEN'}, description="File name filter of the browser")
 
     def execute(self, context):
+        from . import library_load
+
         settings = _settings(context)
-        settings.library_path = self.filepath
-        lib = _library_or_report(self, context)
-        if lib is None:
+        if not os.path.isfile(bpy.path.abspath(self.filepath)):
+            self.report({'ERROR'}, f"No library file at {self.filepath}")
             return {'CANCELLED'}
-        refresh_styles(settings, lib)
-        self.report({'INFO'}, f"Library with styles {', '.join(lib.styles)}")
+        if settings.library_path == self.filepath:
+            state = library_load.start(settings, self.filepath)
+        else:
+            settings.library_path = self.filepath   # its update callback opens it
+            state = 'RUNNING' if settings.library_loading else ('FINISHED' if len(settings.styles) else 'FAILED')
+        if state == 'FAILED':
+            self.report({'ERROR'}, settings.library_message)
+            return {'CANCELLED'}
+        self.report({'INFO'}, settings.library_message or f"Opening {self.filepath}")
         return {'FINISHED'}
 
 
@@ -176,9 +192,10 @@ class LOCOSTYLE_OT_library_new(bpy.types.Operator, ExportHelper):
     filename_ext = ".lsl"
 
     def execute(self, context):
-        _settings(context).library_path = self.filepath
-        _settings(context).styles.clear()
-        _settings(context).library_info = "new library: train it from neutral data"
+        s = _settings(context)
+        s.library_path = self.filepath
+        s.styles.clear()
+        s.library_info = "new library: train it from neutral data (Train)"
         return {'FINISHED'}
 
 
@@ -380,20 +397,23 @@ def crowd_settings_from(s, styles, count, crowd_options: bool = False) -> crowd.
     """CrowdSettings from the panel's properties (with `crowd_options`, the Crowd panel's
     routes, avoidance, speed range and style change too)."""
     extra = {}
+    if not crowd_options:   # height variation and start delays are crowd options
+        extra = dict(variation=0.0, time_offset=0)
     if crowd_options:
         if s.use_speed and s.speed_min > s.speed_max:
             raise ValueError(f"speed range: min {s.speed_min:.2f} is above max {s.speed_max:.2f} m/s")
         routes = _routes(s)
         if s.use_routes and not routes:
             raise ValueError("'Selected curves as routes' is on but no curve is selected")
-        extra = dict(avoid=s.avoid, radius=s.radius, routes=routes,
+        extra = dict(avoid=s.avoid, radius=s.radius, routes=routes, variation=s.variation,
+                     time_offset=s.time_offset,
                      speed=(s.speed_min, s.speed_max) if s.use_speed else None,
                      style_changes=[(s.change_after, s.change_style)] if s.change_style else [])
     return crowd.CrowdSettings(
         styles=styles, count=count, steps=s.steps, duration=s.duration if s.use_duration else 0.0,
         seed=s.seed, layout=s.layout, spacing=s.spacing, area=tuple(s.area),
-        curve=_layout_curve(s), lanes=s.lanes, time_offset=s.time_offset,
-        variation=s.variation, body=s.body, bake=s.bake_after, remove_drivers=s.remove_drivers,
+        curve=_layout_curve(s), lanes=s.lanes, body=s.body, bake=s.bake_after,
+        remove_drivers=s.remove_drivers, key_tolerance=s.key_tolerance_m(),
         frame_start=bpy.context.scene.frame_start, **extra)
 
 
@@ -403,36 +423,40 @@ class LOCOSTYLE_OT_generate(bpy.types.Operator):
     bl_label = "Generate"
     bl_options = {'REGISTER', 'UNDO'}
 
-    crowd_mix: BoolProperty(name="Use crowd mix", default=False, options={'SKIP_SAVE'})
+    crowd_mix: BoolProperty(name="Crowd", default=False, options={'SKIP_SAVE'},
+                            description="Generate a crowd (the Crowd options and style mix) even when the "
+                                        "panel's Crowd is off")
 
     def execute(self, context):
         s = _settings(context)
         lib = _library_or_report(self, context)
         if lib is None:
             return {'CANCELLED'}
-        if self.crowd_mix and len(s.mix):
+        use_crowd = self.crowd_mix or s.use_crowd
+        if use_crowd and len(s.mix):
             styles = [(m.style, m.weight) for m in s.mix]
         else:
             styles = [(s.style, 1.0)]
         try:
             for name, _ in styles:
                 lib.check_style(name)
-            settings = crowd_settings_from(s, styles, s.count, crowd_options=self.crowd_mix)
-            if self.crowd_mix and settings.style_changes:
+            settings = crowd_settings_from(s, styles, s.count, crowd_options=use_crowd)
+            if use_crowd and settings.style_changes:
                 lib.check_style(settings.style_changes[0][1])
-            ground = crowd.ground_function(s.ground) if (self.crowd_mix and s.ground) else None
+            ground = crowd.ground_function(s.ground) if (use_crowd and s.ground) else None
             chars = crowd.build_crowd(lib.skeleton,
                                       crowd.library_source(lib, s.action or "walk", ground=ground),
                                       settings)
         except ValueError as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        self.report({'INFO'}, f"Generated {len(chars)} character(s)")
+        self.report({'INFO'}, f"Generated {len(chars)} character(s): selected; helpers hidden "
+                              f"(Show Helpers shows them)")
         return {'FINISHED'}
 
 
 class LOCOSTYLE_OT_mix_add(bpy.types.Operator):
-    """Add a style to the crowd mix"""
+    """Add a row to the crowd mix (the active style of the library list, weight 1)"""
     bl_idname = "locostyle.mix_add"
     bl_label = "Add to Mix"
 
@@ -445,7 +469,7 @@ class LOCOSTYLE_OT_mix_add(bpy.types.Operator):
 
 
 class LOCOSTYLE_OT_mix_remove(bpy.types.Operator):
-    """Remove the selected style from the crowd mix"""
+    """Remove the selected row from the crowd mix"""
     bl_idname = "locostyle.mix_remove"
     bl_label = "Remove from Mix"
 
@@ -478,12 +502,17 @@ def characters_in(objects) -> list[rig.Character]:
 
 
 class LOCOSTYLE_OT_bake(bpy.types.Operator):
-    """Bake the selected LocoStyle characters (all when none is selected) to actions"""
+    """Bake the selected LocoStyle characters (all when none is selected) to actions, with the Bake settings of the Generate panel"""
     bl_idname = "locostyle.bake"
     bl_label = "Bake Characters"
     bl_options = {'REGISTER', 'UNDO'}
 
-    remove_drivers: BoolProperty(name="Remove empties and constraints", default=False)
+    remove_drivers: BoolProperty(name="Remove helpers", default=False,
+                                 description="After baking, delete the joint empties, pole targets and "
+                                             "constraints: the action alone plays the motion")
+    key_tolerance: FloatProperty(name="Key tolerance", default=0.0, min=0.0, unit='LENGTH', precision=4,
+                                 description="Key reduction: how far any joint may stray from the per-frame "
+                                             "bake (metres; 0: a key on every frame)")
 
     def execute(self, context):
         chars = characters_in(context.selected_objects) or characters_in(context.scene.objects)
@@ -494,9 +523,13 @@ class LOCOSTYLE_OT_bake(bpy.types.Operator):
             self.report({'ERROR'}, "No LocoStyle character to bake")
             return {'CANCELLED'}
         scene = context.scene
-        crowd.bake_characters(chars, scene.frame_start, scene.frame_end, self.remove_drivers)
+        crowd.bake_characters(chars, scene.frame_start, scene.frame_end, self.remove_drivers,
+                              key_tolerance=self.key_tolerance)
         if extra:
-            bake_mod.bake_armatures(extra, scene.frame_start, scene.frame_end, self.remove_drivers)
+            bake_mod.bake_armatures(extra, scene.frame_start, scene.frame_end, self.remove_drivers,
+                                    key_tolerance=self.key_tolerance)
+        baked = [bpy.data.objects[c.armature] for c in chars] + extra
+        crowd.select_only(baked, context.view_layer)
         self.report({'INFO'}, f"Baked {len(chars) + len(extra)} armature(s)")
         return {'FINISHED'}
 
@@ -525,14 +558,15 @@ class LOCOSTYLE_OT_bone_map_fill(bpy.types.Operator):
 
 
 def apply_to_armature(target, bone_map: dict, positions, joint_names, frame_start: int = 1,
-                      bake: bool = True, remove_drivers: bool = True) -> rig.Character:
+                      bake: bool = True, remove_drivers: bool = True, key_tolerance: float = 0.0) -> rig.Character:
     """Drive ``target`` with canonical positions through the bone map, then bake."""
     character = rig.drive_armature(target, bone_map, positions, joint_names, frame_start)
     if bake:
         scene = bpy.context.scene
         end = frame_start + len(positions) - 1
         scene.frame_end = max(scene.frame_end, end)
-        bake_mod.bake_armatures([target], frame_start, end, remove_constraints=remove_drivers)
+        bake_mod.bake_armatures([target], frame_start, end, remove_constraints=remove_drivers,
+                                key_tolerance=key_tolerance)
         if remove_drivers:
             rig.remove_drivers(character)
             root = bpy.data.objects.get(character.root)
@@ -565,7 +599,9 @@ class LOCOSTYLE_OT_apply_to_armature(bpy.types.Operator):
             return {'CANCELLED'}
         importer.set_scene_timing(context.scene, frame_time, len(positions), context.scene.frame_start)
         apply_to_armature(s.target, mapping, crowd.face_forward(positions), lib.skeleton.joint_names,
-                          context.scene.frame_start, bake=True, remove_drivers=s.remove_drivers)
+                          context.scene.frame_start, bake=True, remove_drivers=s.remove_drivers,
+                          key_tolerance=s.key_tolerance_m())
+        crowd.select_only([s.target], context.view_layer)
         self.report({'INFO'}, f"Applied '{s.style}' to {s.target.name}")
         return {'FINISHED'}
 
@@ -611,7 +647,7 @@ class LOCOSTYLE_OT_export_bvh(bpy.types.Operator, ExportHelper):
     bl_idname = "locostyle.export_bvh"
     bl_label = "Export BVH"
     filename_ext = ".bvh"
-    filter_glob: StringProperty(default="*.bvh", options={'HIDDEN'})
+    filter_glob: StringProperty(default="*.bvh", options={'HIDDEN'}, description="File name filter of the browser")
 
     def execute(self, context):
         obj = context.active_object
@@ -638,7 +674,7 @@ class LOCOSTYLE_OT_export_fbx(bpy.types.Operator, ExportHelper):
     bl_idname = "locostyle.export_fbx"
     bl_label = "Export FBX"
     filename_ext = ".fbx"
-    filter_glob: StringProperty(default="*.fbx", options={'HIDDEN'})
+    filter_glob: StringProperty(default="*.fbx", options={'HIDDEN'}, description="File name filter of the browser")
 
     def execute(self, context):
         chars = characters_in(context.selected_objects)
@@ -656,9 +692,30 @@ class LOCOSTYLE_OT_export_fbx(bpy.types.Operator, ExportHelper):
             return {'CANCELLED'}
 
 
+class LOCOSTYLE_OT_helpers_toggle(bpy.types.Operator):
+    """Show or hide the characters' helpers (root, joint and pole empties) in the viewport, Dope Sheet and Graph Editor"""
+    bl_idname = "locostyle.helpers_toggle"
+    bl_label = "Show/Hide Helpers"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    show: EnumProperty(name="Show", items=[('TOGGLE', "Toggle", "Show them when hidden, hide them when shown"),
+                                           ('SHOW', "Show", "Show and make them selectable"),
+                                           ('HIDE', "Hide", "Hide and make them unselectable")],
+                       default='TOGGLE', description="What to do with the helpers")
+
+    def execute(self, context):
+        visible = {'SHOW': True, 'HIDE': False}.get(self.show, not crowd.helpers_visible(context.view_layer))
+        n = crowd.set_helpers_visible(visible, context.view_layer)
+        if not n:
+            self.report({'WARNING'}, "No LocoStyle helpers in this file")
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Helpers {'shown' if visible else 'hidden'}")
+        return {'FINISHED'}
+
+
 CLASSES = (
     LOCOSTYLE_OT_import_bvh, LOCOSTYLE_OT_library_open, LOCOSTYLE_OT_library_new, LOCOSTYLE_OT_train,
     LOCOSTYLE_OT_add_style, LOCOSTYLE_OT_generate, LOCOSTYLE_OT_mix_add, LOCOSTYLE_OT_mix_remove,
     LOCOSTYLE_OT_bake, LOCOSTYLE_OT_bone_map_fill, LOCOSTYLE_OT_apply_to_armature,
-    LOCOSTYLE_OT_export_bvh, LOCOSTYLE_OT_export_fbx,
+    LOCOSTYLE_OT_export_bvh, LOCOSTYLE_OT_export_fbx, LOCOSTYLE_OT_helpers_toggle,
 )

@@ -1,28 +1,45 @@
-"""The 3D View sidebar tab "LocoStyle": Library, Train, Generate, Crowd, Own armature,
-Bake and export."""
+"""The 3D View sidebar tab "LocoStyle".
+
+Library; Train (shared quality and epochs) with the sub-panels Train Library and Add
+Style; Generate (what Generate uses) with the sub-panels Crowd (the style mix and the
+crowd-only options, used when its header box is ticked) and Bake (bake, key reduction,
+helpers); Own Armature; Bake and Export.  Property-split layouts keep labels short at the
+default sidebar width; the tooltips (property descriptions) say the rest.  Other panels
+of the tab (e.g. a render farm panel) derive from ``LocoStylePanel``.
+"""
 from __future__ import annotations
+
+import re
 
 import bpy
 
 from . import jobs
 
+CATEGORY = "LocoStyle"
+
 
 class LOCOSTYLE_UL_styles(bpy.types.UIList):
-    """The library's styles with their example clips."""
+    """The library's styles: the whole name and the number of example clips; the
+    active row is the style Generate uses."""
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
         row = layout.row(align=True)
         row.label(text=item.name, icon='ARMATURE_DATA')
-        row.label(text=item.clips or ("neutral data" if item.name == "neutral" else "-"))
+        sub = row.row()
+        sub.alignment = 'RIGHT'
+        sub.label(text="data" if item.name == "neutral" and not item.n_clips else f"{item.n_clips} clip"
+                  + ("" if item.n_clips == 1 else "s"))
 
 
 class LOCOSTYLE_UL_mix(bpy.types.UIList):
-    """A crowd's style mix: style and weight."""
+    """A crowd's style mix: a style of the library and its weight."""
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
         row = layout.row(align=True)
-        row.prop(item, "style", text="", emboss=False)
-        row.prop(item, "weight", text="")
+        row.prop_search(item, "style", context.scene.locostyle, "styles", text="", icon='ARMATURE_DATA')
+        sub = row.row(align=True)
+        sub.scale_x = 0.6
+        sub.prop(item, "weight", text="")
 
 
 class LOCOSTYLE_UL_bone_map(bpy.types.UIList):
@@ -38,13 +55,49 @@ class LOCOSTYLE_UL_bone_map(bpy.types.UIList):
             row.prop(item, "bone", text="")
 
 
-class _Panel:
+class LocoStylePanel:
+    """Base of every panel of the tab (same space, region and category)."""
     bl_space_type = 'VIEW_3D'
     bl_region_type = 'UI'
-    bl_category = "LocoStyle"
+    bl_category = CATEGORY
 
 
-class VIEW3D_PT_locostyle_library(_Panel, bpy.types.Panel):
+_Panel = LocoStylePanel   # the name older code uses
+
+
+def wrap_text(text: str, width: int = 26) -> list[str]:
+    """``text`` broken into lines of at most ``width`` characters, at spaces or after
+    '_', '-', '/' and '.' (file names have no spaces); never mid-word unless a word is
+    longer than a line."""
+    tokens = re.findall(r"[^ _\-/.]+[ _\-/.]*|[ _\-/.]+", text)
+    lines, line = [], ""
+    for token in tokens:
+        if len(line) + len(token.rstrip()) > width and line:
+            lines.append(line.rstrip())
+            line = ""
+        while len(token) > width:
+            lines.append(token[:width])
+            token = token[width:]
+        line += token
+    if line.strip() or not lines:
+        lines.append(line.rstrip())
+    return lines
+
+
+def _wrapped(layout, text: str, width: int = 26, icon: str = 'NONE') -> None:
+    """Labels for ``text`` broken into lines that fit the default sidebar width."""
+    for i, line in enumerate(wrap_text(text, width)):
+        layout.label(text=line, icon=icon if i == 0 else 'BLANK1' if icon != 'NONE' else 'NONE')
+
+
+def _split(layout):
+    col = layout.column()
+    col.use_property_split = True
+    col.use_property_decorate = False
+    return col
+
+
+class VIEW3D_PT_locostyle_library(LocoStylePanel, bpy.types.Panel):
     bl_label = "Library"
 
     def draw(self, context):
@@ -54,55 +107,99 @@ class VIEW3D_PT_locostyle_library(_Panel, bpy.types.Panel):
         row = col.row(align=True)
         row.operator("locostyle.library_open", icon='FILEBROWSER', text="Open")
         row.operator("locostyle.library_new", icon='FILE_NEW', text="New")
-        col.template_list("LOCOSTYLE_UL_styles", "", s, "styles", s, "style_index", rows=3)
+        if s.library_loading:
+            col.prop(s, "library_progress", text="Opening", slider=True)
+            _wrapped(col, s.library_message, icon='TIME')
+            return
+        if s.library_message.startswith("cannot"):
+            _wrapped(col, s.library_message, icon='ERROR')
+        col.template_list("LOCOSTYLE_UL_styles", "", s, "styles", s, "style_index", rows=4)
+        if 0 <= s.style_index < len(s.styles):
+            item = s.styles[s.style_index]
+            box = col.box()
+            box.label(text=f"Generate uses: {item.name}", icon='CHECKMARK')
+            for clip in (item.clips.split(", ") if item.clips else []):
+                _wrapped(box, clip, icon='FILE_MOVIE')
+            if not item.clips:
+                box.label(text="learnt from the neutral data" if item.name == "neutral" else "no example clips")
         if s.library_info:
             box = col.box()
-            for line in s.library_info.split(", "):
-                box.label(text=line)
+            parts = s.library_info.split(", ")
+            for k in range(0, len(parts), 2):
+                box.label(text=", ".join(parts[k:k + 2]))
 
 
-class VIEW3D_PT_locostyle_train(_Panel, bpy.types.Panel):
+class VIEW3D_PT_locostyle_train(LocoStylePanel, bpy.types.Panel):
     bl_label = "Train"
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
         s = context.scene.locostyle
-        col = self.layout.column()
-        col.prop(s, "data_dir")
-        col.prop(s, "action")
-        col.prop(s, "style_filter")
+        layout = self.layout
+        col = _split(layout)
         col.prop(s, "quality")
-        col.prop(s, "epochs")
-        col.prop(s, "style_weight")
-        col.operator("locostyle.train", icon='PLAY')
-        col.separator()
-        col.prop(s, "new_style")
-        col.prop(s, "style_examples")
-        col.operator("locostyle.add_style", icon='ADD')
+        row = col.row(heading="Epochs")
+        row.prop(s, "use_epochs", text="")
+        sub = row.row()
+        if s.use_epochs:
+            sub.prop(s, "epochs", text="")
+        else:
+            sub.label(text="library default")
         if s.job_running or jobs.active("train"):
-            col.separator()
+            col = layout.column()
             col.prop(s, "job_progress", text="Training", slider=True)
             for line in (s.job_message or "working...").split(" | "):
-                col.label(text=line)
+                _wrapped(col, line)
             col.label(text="Esc cancels", icon='CANCEL')
         elif s.job_message:
-            col.label(text=s.job_message)
+            _wrapped(layout.column(), s.job_message, icon='INFO')
 
 
-class VIEW3D_PT_locostyle_generate(_Panel, bpy.types.Panel):
+class VIEW3D_PT_locostyle_train_library(LocoStylePanel, bpy.types.Panel):
+    bl_label = "Train Library"
+    bl_parent_id = "VIEW3D_PT_locostyle_train"
+
+    def draw(self, context):
+        s = context.scene.locostyle
+        col = _split(self.layout)
+        col.prop(s, "data_dir", text="Data")
+        col.prop(s, "action")
+        col.prop(s, "style_filter", text="Neutral")
+        self.layout.operator("locostyle.train", icon='PLAY')
+
+
+class VIEW3D_PT_locostyle_train_style(LocoStylePanel, bpy.types.Panel):
+    bl_label = "Add Style"
+    bl_parent_id = "VIEW3D_PT_locostyle_train"
+
+    def draw(self, context):
+        s = context.scene.locostyle
+        col = _split(self.layout)
+        col.prop(s, "new_style")
+        col.prop(s, "style_examples")
+        row = col.row(heading="Weight")
+        row.prop(s, "use_style_weight", text="")
+        sub = row.row()
+        if s.use_style_weight:
+            sub.prop(s, "style_weight", text="")
+        else:
+            sub.label(text="library default")
+        self.layout.operator("locostyle.add_style", icon='ADD')
+
+
+class VIEW3D_PT_locostyle_generate(LocoStylePanel, bpy.types.Panel):
     bl_label = "Generate"
 
     def draw(self, context):
         s = context.scene.locostyle
-        col = self.layout.column()
-        col.prop(s, "style")
+        layout = self.layout
+        col = _split(layout)
+        sub = col.column()
+        sub.enabled = not s.use_crowd
+        sub.prop(s, "style")
         col.prop(s, "count")
-        row = col.row(align=True)
-        row.prop(s, "use_duration", text="", icon='TIME')
-        if s.use_duration:
-            row.prop(s, "duration")
-        else:
-            row.prop(s, "steps")
+        col.prop(s, "use_duration", text="By Duration")
+        col.prop(s, "duration" if s.use_duration else "steps")
         col.prop(s, "seed")
         col.prop(s, "layout")
         if s.layout == 'CURVE':
@@ -111,70 +208,101 @@ class VIEW3D_PT_locostyle_generate(_Panel, bpy.types.Panel):
         if s.layout == 'RANDOM':
             col.prop(s, "area")
         col.prop(s, "spacing")
-        row = col.row(align=True)
-        row.prop(s, "body")
-        row.prop(s, "bake_after")
-        col.operator("locostyle.generate", icon='OUTLINER_OB_ARMATURE')
+        col.prop(s, "body")
+        row = layout.row(align=True)
+        row.scale_y = 1.3
+        row.operator("locostyle.generate", text="Generate Crowd" if s.use_crowd else "Generate",
+                     icon='COMMUNITY' if s.use_crowd else 'OUTLINER_OB_ARMATURE')
+        from . import crowd
+
+        shown = crowd.helpers_visible(context.view_layer)
+        layout.operator("locostyle.helpers_toggle", text="Hide Helpers" if shown else "Show Helpers",
+                        icon='HIDE_OFF' if shown else 'HIDE_ON')
 
 
-class VIEW3D_PT_locostyle_crowd(_Panel, bpy.types.Panel):
+class VIEW3D_PT_locostyle_crowd(LocoStylePanel, bpy.types.Panel):
     bl_label = "Crowd"
+    bl_parent_id = "VIEW3D_PT_locostyle_generate"
     bl_options = {'DEFAULT_CLOSED'}
+
+    def draw_header(self, context):
+        self.layout.prop(context.scene.locostyle, "use_crowd", text="")
 
     def draw(self, context):
         s = context.scene.locostyle
-        col = self.layout.column()
-        row = col.row()
+        layout = self.layout
+        layout.active = s.use_crowd
+        row = layout.row()
         row.template_list("LOCOSTYLE_UL_mix", "", s, "mix", s, "mix_index", rows=3)
         side = row.column(align=True)
         side.operator("locostyle.mix_add", icon='ADD', text="")
         side.operator("locostyle.mix_remove", icon='REMOVE', text="")
-        col.prop(s, "variation")
-        col.prop(s, "time_offset")
-        box = col.box()
-        box.prop(s, "use_routes")
-        box.prop(s, "avoid")
+        col = _split(layout)
+        col.prop(s, "height_variation")
+        col.prop(s, "time_offset_s")
+        col.separator()
+        col.label(text="Along curves:")
+        col.row(heading="Curves").prop(s, "use_routes", text="As Routes")
+        col.row(heading="Others").prop(s, "avoid", text="Avoid")
         if s.avoid:
-            box.prop(s, "radius")
-        row = box.row(align=True)
-        row.prop(s, "use_speed", text="", icon='SORTTIME')
-        sub = row.row(align=True)
+            col.prop(s, "radius", text="Space")
+        col.row(heading="Speed").prop(s, "use_speed", text="Range")
+        sub = col.column(align=True)
         sub.enabled = s.use_speed
-        sub.prop(s, "speed_min")
-        sub.prop(s, "speed_max")
-        box.prop(s, "ground")
-        row = box.row(align=True)
-        row.prop(s, "change_style")
-        row.prop(s, "change_after", text="after")
-        op = col.operator("locostyle.generate", text="Generate Crowd", icon='COMMUNITY')
-        op.crowd_mix = True
+        sub.prop(s, "speed_min", text="Min")
+        sub.prop(s, "speed_max", text="Max")
+        col.prop(s, "ground")
+        col.prop_search(s, "change_style", s, "styles", text="Then Style")
+        sub = col.column()
+        sub.enabled = bool(s.change_style)
+        sub.prop(s, "change_after", text="After")
 
 
-class VIEW3D_PT_locostyle_armature(_Panel, bpy.types.Panel):
+class VIEW3D_PT_locostyle_generate_bake(LocoStylePanel, bpy.types.Panel):
+    bl_label = "Bake"
+    bl_parent_id = "VIEW3D_PT_locostyle_generate"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw_header(self, context):
+        self.layout.prop(context.scene.locostyle, "bake_after", text="")
+
+    def draw(self, context):
+        s = context.scene.locostyle
+        col = _split(self.layout)
+        col.row(heading="Keys").prop(s, "use_key_reduction", text="Reduce")
+        row = col.row()
+        row.enabled = s.use_key_reduction
+        row.prop(s, "key_tolerance_mm", text="Tolerance")
+        row.label(text="mm")
+        col.row(heading="Helpers").prop(s, "remove_drivers", text="Delete")
+
+
+class VIEW3D_PT_locostyle_armature(LocoStylePanel, bpy.types.Panel):
     bl_label = "Own Armature"
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
         s = context.scene.locostyle
-        col = self.layout.column()
+        layout = self.layout
+        col = _split(layout)
         col.prop(s, "target")
-        row = col.row(align=True)
-        row.prop(s, "preset", text="")
-        row.operator("locostyle.bone_map_fill", text="Match", icon='BONE_DATA')
-        col.template_list("LOCOSTYLE_UL_bone_map", "", s, "bone_map", s, "bone_map_index", rows=5)
-        col.operator("locostyle.apply_to_armature", icon='ARMATURE_DATA')
+        col.prop(s, "preset")
+        layout.operator("locostyle.bone_map_fill", text="Match Bones", icon='BONE_DATA')
+        layout.template_list("LOCOSTYLE_UL_bone_map", "", s, "bone_map", s, "bone_map_index", rows=5)
+        layout.operator("locostyle.apply_to_armature", icon='ARMATURE_DATA')
 
 
-class VIEW3D_PT_locostyle_bake(_Panel, bpy.types.Panel):
+class VIEW3D_PT_locostyle_bake(LocoStylePanel, bpy.types.Panel):
     bl_label = "Bake and Export"
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
         s = context.scene.locostyle
         col = self.layout.column()
-        col.prop(s, "remove_drivers")
-        op = col.operator("locostyle.bake", icon='REC')
+        op = col.operator("locostyle.bake", text="Bake Selected", icon='REC')
         op.remove_drivers = s.remove_drivers
+        op.key_tolerance = s.key_tolerance_m()
+        col.label(text="with Generate > Bake settings", icon='INFO')
         row = col.row(align=True)
         row.operator("locostyle.export_bvh", text="BVH", icon='EXPORT')
         row.operator("locostyle.export_fbx", text="FBX", icon='EXPORT')
@@ -182,6 +310,7 @@ class VIEW3D_PT_locostyle_bake(_Panel, bpy.types.Panel):
 
 CLASSES = (
     LOCOSTYLE_UL_styles, LOCOSTYLE_UL_mix, LOCOSTYLE_UL_bone_map,
-    VIEW3D_PT_locostyle_library, VIEW3D_PT_locostyle_train, VIEW3D_PT_locostyle_generate,
-    VIEW3D_PT_locostyle_crowd, VIEW3D_PT_locostyle_armature, VIEW3D_PT_locostyle_bake,
+    VIEW3D_PT_locostyle_library, VIEW3D_PT_locostyle_train, VIEW3D_PT_locostyle_train_library,
+    VIEW3D_PT_locostyle_train_style, VIEW3D_PT_locostyle_generate, VIEW3D_PT_locostyle_crowd,
+    VIEW3D_PT_locostyle_generate_bake, VIEW3D_PT_locostyle_armature, VIEW3D_PT_locostyle_bake,
 )
