@@ -323,13 +323,15 @@ def _scenario():
     # On this VM the first use of memory the guest has not used lately is slow (about
     # 20-130 MB/s) and stalls Blender's main thread whoever touches it (a bare memset of
     # fresh memory in a worker thread, GIL released, stalls it the same way: see
-    # _warm_memory), so the first opening is recorded, not judged; the judged one runs
-    # after memory of four times the file was touched and freed again.
+    # _warm_memory), so the first opening is recorded, not judged; the judged one
+    # opens it again after the first was dropped (as when an artist switches libraries).
     RESULT["load_first"] = yield from _type_and_open(LARGE)
     s.library_path = SMALL           # what Enter does, from Python; the small one opens at once
     yield from _wait(lambda: not s.library_loading and len(s.styles) == 2, 10.0, "the small library")
-    crowd.forget_libraries()         # only the small one stays in use
-    RESULT["memory_warmup"] = yield from _warm_memory(4 * os.path.getsize(LARGE))
+    crowd.forget_libraries()         # only the small one stays in use: the large one is freed
+    import gc
+
+    gc.collect()
     RESULT["load"] = yield from _type_and_open(LARGE)
     RESULT["styles_after_load"] = [st.name for st in s.styles]
     RESULT["library_message"] = s.library_message
@@ -391,6 +393,9 @@ def _scenario():
     bpy.ops.locostyle.helpers_toggle('INVOKE_DEFAULT')
     RESULT["helpers_hidden_again"] = sum(1 for o in helpers if o.visible_get())
     assert not library_load.busy()
+
+    # what fresh memory alone does to the main thread here (no LocoStyle code)
+    RESULT["memory_warmup"] = yield from _warm_memory(2 * os.path.getsize(LARGE))
 
     # ---- every panel at the default width
     RESULT["shots"] = {}
