@@ -80,30 +80,37 @@ def evaluate_kept(values: np.ndarray, kept: np.ndarray, slopes: np.ndarray | Non
     return hermite_curve(frames[kept], values[kept], slopes[kept], frames)
 
 
-def reduce_channel(values: np.ndarray, tol: float, evaluate: Callable | None = None) -> np.ndarray:
+def reduce_channel(values: np.ndarray, tol: float, max_span: int = 64) -> np.ndarray:
     """Sorted frame indices to key so that the curve through them stays within ``tol``
-    of ``values`` at every frame (greedy refinement, Douglas-Peucker-like: start with
-    the ends, add in every span the frame of largest error until none exceeds ``tol``).
-    A channel that never moves more than ``tol`` keeps one key."""
+    of ``values`` at every frame.  With the handles on the sampled curve's tangent each
+    span between two keys depends on its two ends only, so a forward sweep chooses from
+    each key the farthest next key (at most ``max_span`` frames on) whose span holds
+    every frame in between within ``tol``.  A channel that never moves more than ``tol``
+    keeps one key."""
     values = np.asarray(values, dtype=np.float64).ravel()
     n = len(values)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
     if n == 1 or float(np.abs(values - values[0]).max()) <= tol:
         return np.zeros(1, dtype=np.int64)
-    evaluate = evaluate or evaluate_kept
-    kept = np.array([0, n - 1], dtype=np.int64)
-    for _ in range(n):
-        err = np.abs(evaluate(values, kept) - values)
-        if float(err.max()) <= tol:
-            break
-        span = np.searchsorted(kept, np.arange(n), side="right") - 1
-        add = []
-        for s in np.unique(span[err > tol]):
-            inside = np.flatnonzero(span == s)
-            add.append(int(inside[np.argmax(err[inside])]))
-        kept = np.union1d(kept, add)
-    return kept
+    slopes = slopes_of(values)
+    kept, a = [0], 0
+    while a < n - 1:
+        hi = min(n - 1, a + max_span)
+        ends = np.arange(a + 1, hi + 1)
+        inner = np.arange(a + 1, hi + 1)
+        h = (ends - a).astype(np.float64)[:, None]
+        u = (inner[None, :] - a) / h                     # (candidate end, frame) in span units
+        inside = u < 1.0
+        u = np.where(inside, u, 0.0)
+        u2, u3 = u * u, u * u * u
+        curve = ((2 * u3 - 3 * u2 + 1) * values[a] + (u3 - 2 * u2 + u) * h * slopes[a]
+                 + (-2 * u3 + 3 * u2) * values[ends][:, None] + (u3 - u2) * h * slopes[ends][:, None])
+        bad = inside & (np.abs(curve - values[inner][None, :]) > tol)
+        good = np.flatnonzero(~bad.any(axis=1))
+        a = int(ends[good[-1]]) if len(good) else a + 1
+        kept.append(a)
+    return np.asarray(kept, dtype=np.int64)
 
 
 # ---------------------------------------------------------------- bones
