@@ -1,6 +1,7 @@
 /* bind_store.c - Python binding of the tensor store (ls_store.h).
  *   store_save(path, entries, meta)   entries: sequence of (name, dtype, shape, buffer)
- *   store_load(path) -> (entries, meta)  entries: list of (name, dtype, shape, bytearray)
+ *   store_load(path) -> (entries, meta)  entries: list of (name, dtype, shape, memoryview),
+ *                                        writable views of one buffer holding the file
  * dtype is the ls_dtype code (1 float32, 2 int32, 3 uint8); locostyle/store.py
  * turns these into numpy arrays.  The GIL is released while the file is read
  * or written. */
@@ -114,11 +115,46 @@ done:
     return result;
 }
 
-/* One tensor as (name, dtype, shape, bytearray); the bytearray is allocated but not
- * filled (its bytes are copied later with the GIL released: first-touch page faults
- * of a large library would otherwise stall every other Python thread, such as
- * Blender's user interface while a worker opens a library). */
-static PyObject *entry_tuple(const ls_tensor *e, char **data_out)
+/* The loaded file, owned by a Python object that exports its bytes (writable): every
+ * tensor of store_load is a memoryview slice of it, so a library is read into memory
+ * once and never copied (a copy would double the fresh memory a large library needs,
+ * and fresh memory is what makes opening one slow). */
+typedef struct {
+    PyObject_HEAD
+    ls_store *store;
+} store_buffer;
+
+static PyObject *store_buffer_type = NULL;
+
+static int store_buffer_getbuffer(PyObject *self, Py_buffer *view, int flags)
+{
+    size_t size = 0;
+    unsigned char *buf = ls_store_buffer(((store_buffer *)self)->store, &size);
+    return PyBuffer_FillInfo(view, self, buf, (Py_ssize_t)size, 0, flags);
+}
+
+static void store_buffer_dealloc(PyObject *self)
+{
+    PyTypeObject *tp = Py_TYPE(self);
+    ls_store_free(((store_buffer *)self)->store);
+    freefunc tp_free = (freefunc)PyType_GetSlot(tp, Py_tp_free);
+    tp_free(self);
+    Py_DECREF(tp);
+}
+
+static PyType_Slot store_buffer_slots[] = {
+    {Py_bf_getbuffer, (void *)store_buffer_getbuffer},
+    {Py_tp_dealloc, (void *)store_buffer_dealloc},
+    {Py_tp_doc, (void *)"The bytes of a loaded store file (tensors are views of them)."},
+    {0, NULL},
+};
+
+static PyType_Spec store_buffer_spec = {
+    "locostyle._native.StoreBuffer", sizeof(store_buffer), 0, Py_TPFLAGS_DEFAULT, store_buffer_slots,
+};
+
+/* One tensor as (name, dtype, shape, memoryview slice of the loaded file). */
+static PyObject *entry_tuple(const ls_tensor *e, PyObject *view, const unsigned char *base)
 {
     PyObject *shape = PyTuple_New(e->ndim);
     if (!shape) return NULL;
@@ -130,12 +166,17 @@ static PyObject *entry_tuple(const ls_tensor *e, char **data_out)
         }
         PyTuple_SetItem(shape, d, v);
     }
-    PyObject *data = PyByteArray_FromStringAndSize(NULL, (Py_ssize_t)e->nbytes);
+    Py_ssize_t start = e->nbytes ? (Py_ssize_t)((const unsigned char *)e->data - base) : 0;
+    PyObject *lo = PyLong_FromSsize_t(start), *hi = PyLong_FromSsize_t(start + (Py_ssize_t)e->nbytes);
+    PyObject *slice = lo && hi ? PySlice_New(lo, hi, NULL) : NULL;
+    Py_XDECREF(lo);
+    Py_XDECREF(hi);
+    PyObject *data = slice ? PyObject_GetItem(view, slice) : NULL;
+    Py_XDECREF(slice);
     if (!data) {
         Py_DECREF(shape);
         return NULL;
     }
-    *data_out = PyByteArray_AsString(data);
     return Py_BuildValue("(siNN)", e->name, e->dtype, shape, data);
 }
 
@@ -158,42 +199,31 @@ static PyObject *py_store_load(PyObject *module, PyObject *args)
     Py_END_ALLOW_THREADS
     Py_DECREF(path_bytes);
     if (rc) return ls_bind_raise(module, &err);
-    int n = ls_store_count(s);
-    PyObject *list = PyList_New(n);
-    if (!list) {
+    store_buffer *owner = PyObject_New(store_buffer, (PyTypeObject *)store_buffer_type);
+    if (!owner) {
         ls_store_free(s);
         return NULL;
     }
-    char **dst = PyMem_Calloc((size_t)(n > 0 ? n : 1), sizeof(char *));
-    if (!dst) {
-        Py_DECREF(list);
-        ls_store_free(s);
-        return PyErr_NoMemory();
-    }
-    for (int i = 0; i < n; i++) {
-        PyObject *item = entry_tuple(ls_store_entry(s, i), &dst[i]);
-        if (!item) {
-            PyMem_Free(dst);
-            Py_DECREF(list);
-            ls_store_free(s);
-            return NULL;
-        }
-        PyList_SetItem(list, i, item);
-    }
-    /* the bytearrays are ours alone until returned: fill them without the GIL */
-    Py_BEGIN_ALLOW_THREADS
-    for (int i = 0; i < n; i++) {
-        const ls_tensor *e = ls_store_entry(s, i);
-        if (e->nbytes) memcpy(dst[i], e->data, e->nbytes);
-    }
-    Py_END_ALLOW_THREADS
-    PyMem_Free(dst);
+    owner->store = s;  /* freed with the owner, once no view of it is left */
     size_t ml;
     const char *meta = ls_store_metadata(s, &ml);
     PyObject *meta_str = PyUnicode_DecodeUTF8(meta, (Py_ssize_t)ml, "strict");
-    ls_store_free(s);
-    if (!meta_str) {
-        Py_DECREF(list);
+    PyObject *view = meta_str ? PyMemoryView_FromObject((PyObject *)owner) : NULL;
+    Py_DECREF(owner);
+    int n = ls_store_count(s);
+    PyObject *list = view ? PyList_New(n) : NULL;
+    const unsigned char *base = ls_store_buffer(s, NULL);
+    for (int i = 0; list && i < n; i++) {
+        PyObject *item = entry_tuple(ls_store_entry(s, i), view, base);
+        if (!item) {
+            Py_CLEAR(list);
+            break;
+        }
+        PyList_SetItem(list, i, item);
+    }
+    Py_XDECREF(view);
+    if (!list) {
+        Py_XDECREF(meta_str);
         return NULL;
     }
     return Py_BuildValue("(NN)", list, meta_str);
@@ -203,13 +233,23 @@ static PyMethodDef store_methods[] = {
     {"store_save", py_store_save, METH_VARARGS,
      "store_save(path, entries, meta): save [(name, dtype, shape, buffer)] and a str atomically."},
     {"store_load", py_store_load, METH_VARARGS,
-     "store_load(path) -> ([(name, dtype, shape, bytearray)], meta): read and validate a store file."},
+     "store_load(path) -> ([(name, dtype, shape, memoryview)], meta): read and validate a store file "
+     "(the tensors are writable views of the file read once)."},
     {NULL, NULL, 0, NULL},
 };
 
 int ls_bind_store(PyObject *module)
 {
     if (PyModule_AddFunctions(module, store_methods) < 0) return -1;
+    if (!store_buffer_type) {
+        store_buffer_type = PyType_FromSpec(&store_buffer_spec);
+        if (!store_buffer_type) return -1;
+    }
+    Py_INCREF(store_buffer_type);
+    if (PyModule_AddObject(module, "StoreBuffer", store_buffer_type) < 0) {
+        Py_DECREF(store_buffer_type);
+        return -1;
+    }
     if (PyModule_AddIntConstant(module, "STORE_VERSION", LS_STORE_VERSION) < 0) return -1;
     return 0;
 }

@@ -102,11 +102,11 @@ def test_typing_a_path_and_enter_opens_the_library_in_the_background(ui):
 def test_the_interface_keeps_redrawing_while_a_large_library_opens(ui):
     """The file is read in a worker thread with the GIL released and only the sidebar
     is redrawn (10 times a second).  On this VM, though, memory the guest has not used
-    lately is slow to get and stalls Blender's main thread whichever thread touches it
+    lately seems slow to get and Blender's main thread stalls while a worker touches it
     (``memory_warmup``: a bare memset of fresh memory in a worker thread, no LocoStyle
-    code, stalls it as much), so the redraw rate is measured and printed; the test fails
-    only where the stall is LocoStyle's own: when the main thread stalls for longer
-    than the bare-memory baseline allows."""
+    code, stalls it as much), so the redraw rate is measured and printed; below 5 a
+    second the test fails when the opening stalls the main thread longer than that
+    baseline, or takes far longer than touching the file's size of fresh memory."""
     load, warm = ui["load"], ui["memory_warmup"]
     print(f"\nopening {load['size_mb']} MB: {load['seconds']} s, {load['redraws_per_s']} redraws/s, longest "
           f"gap {load['max_redraw_gap_s']} s (first opening in the process: {ui['load_first']['redraws_per_s']} "
@@ -115,8 +115,8 @@ def test_the_interface_keeps_redrawing_while_a_large_library_opens(ui):
     if load["redraws_per_s"] >= 5:
         return
     bytes_per_s = warm["mb"] / max(warm["seconds"], 1e-9)
-    # twice the file's size is fresh memory (the reader's buffer and the arrays)
-    assert load["seconds"] <= 3.0 * (2 * load["size_mb"]) / bytes_per_s + 3.0, (load, warm)
+    # the file's size in fresh memory (one buffer; the arrays are views of it), plus reading
+    assert load["seconds"] <= 3.0 * load["size_mb"] / bytes_per_s + 5.0, (load, warm)
     assert load["max_tick_gap_s"] <= 2.0 * max(warm["max_tick_gap_s"] or 0.0, 0.5), (load, warm)
 
 

@@ -66,7 +66,8 @@ def save(path: "str | os.PathLike[str]", tensors: Mapping[str, Any], metadata: M
 
 def load(path: "str | os.PathLike[str]") -> Tuple[Dict[str, np.ndarray], Dict[str, Any]]:
     """Read a store file: ``(tensors, metadata)``.  Each array is a writable
-    numpy array over its own single copy of the file's bytes."""
+    numpy array over its own bytes of one buffer holding the file, read once (no
+    copy; the buffer lives as long as any of its arrays)."""
     path = os.fspath(path)
     entries, meta = _native.store_load(path)
     tensors: Dict[str, np.ndarray] = {}

@@ -88,6 +88,9 @@ const ls_tensor *ls_store_entry(const ls_store *s, int i);
 const ls_tensor *ls_store_find(const ls_store *s, const char *name);
 /* The metadata blob (NUL-terminated for convenience) and its length. */
 const char *ls_store_metadata(const ls_store *s, size_t *len);
+/* The loaded file's bytes (every entry's data lies inside them) and their count: lets a
+ * binding hand out views of the entries instead of copies. */
+unsigned char *ls_store_buffer(const ls_store *s, size_t *size);
 /* The format version the file was written with. */
 int ls_store_version(const ls_store *s);
 

@@ -475,6 +475,12 @@ const ls_tensor *ls_store_find(const ls_store *s, const char *name)
     return NULL;
 }
 
+unsigned char *ls_store_buffer(const ls_store *s, size_t *size)
+{
+    if (size) *size = s ? s->size : 0;
+    return s ? s->buf : NULL;
+}
+
 const char *ls_store_metadata(const ls_store *s, size_t *len)
 {
     if (len) *len = s ? s->meta_len : 0;
