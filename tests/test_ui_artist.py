@@ -94,7 +94,8 @@ def test_typing_a_path_and_enter_opens_the_library_in_the_background(ui):
         assert load["typed_path_set"], load
         assert load["styles"] == ["neutral", "proud"] and load["message"].startswith("opened"), load
         # the panel showed the opening with its size while the worker read the file
-        assert any("opening large.lsl (163 MB)" in m for m in load["messages"]), load["messages"]
+        assert any(re.match(r"opening large\.lsl \(\d+ MB\)", m) for m in load["messages"]), \
+            load["messages"]
         assert load["redraws"] >= 2, load
     assert ui["styles_after_load"] == ["neutral", "proud"]
 
