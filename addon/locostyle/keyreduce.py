@@ -27,6 +27,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from .rotations import quaternions_to_matrices
+
 def key_handles(frames: np.ndarray, values: np.ndarray, slopes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Left and right Bezier handles ((K, 2) each) for keys at (frames, values) with the
     given slopes (value per frame): on the tangent, a third of the interval to the
@@ -115,25 +117,6 @@ def reduce_channel(values: np.ndarray, tol: float, max_span: int = 64) -> np.nda
 
 # ---------------------------------------------------------------- bones
 
-def _normalised(q: np.ndarray) -> np.ndarray:
-    return q / np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), 1e-12)
-
-
-def _quat_matrices(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = (q[..., i] for i in range(4))
-    m = np.empty(q.shape[:-1] + (3, 3))
-    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    m[..., 0, 1] = 2 * (x * y - w * z)
-    m[..., 0, 2] = 2 * (x * z + w * y)
-    m[..., 1, 0] = 2 * (x * y + w * z)
-    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    m[..., 1, 2] = 2 * (y * z - w * x)
-    m[..., 2, 0] = 2 * (x * z - w * y)
-    m[..., 2, 1] = 2 * (y * z + w * x)
-    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return m
-
-
 @dataclass
 class BoneRig:
     """What forward kinematics of Blender pose bones needs: armature-space rest matrices
@@ -155,7 +138,7 @@ def bone_points(rig: BoneRig, channels: np.ndarray) -> np.ndarray:
     n_frames, b = len(channels), rig.n_bones
     ch = channels.reshape(n_frames, b, 7)
     basis = np.zeros((n_frames, b, 4, 4))
-    basis[..., :3, :3] = _quat_matrices(_normalised(ch[..., 3:]))
+    basis[..., :3, :3] = quaternions_to_matrices(ch[..., 3:])
     basis[..., :3, 3] = ch[..., :3]
     basis[..., 3, 3] = 1.0
     rest = np.asarray(rig.rest, dtype=np.float64)

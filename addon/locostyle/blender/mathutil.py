@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..rotations import quaternions_to_matrices  # noqa: F401  (re-exported)
+
 
 def axis_rotations(axis: str, degrees: np.ndarray) -> np.ndarray:
     """(N, 3, 3) rotation matrices about 'X', 'Y' or 'Z' by ``degrees``."""
@@ -48,24 +50,6 @@ def matrices_to_quaternions(m: np.ndarray) -> np.ndarray:
             q[sel] = out
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     return q.reshape(shape + (4,))
-
-
-def quaternions_to_matrices(q: np.ndarray) -> np.ndarray:
-    """(..., 4) quaternions (w, x, y, z) to (..., 3, 3) rotation matrices."""
-    q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    m = np.empty(q.shape[:-1] + (3, 3))
-    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    m[..., 0, 1] = 2 * (x * y - w * z)
-    m[..., 0, 2] = 2 * (x * z + w * y)
-    m[..., 1, 0] = 2 * (x * y + w * z)
-    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    m[..., 1, 2] = 2 * (y * z - w * x)
-    m[..., 2, 0] = 2 * (x * z - w * y)
-    m[..., 2, 1] = 2 * (y * z + w * x)
-    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return m
 
 
 def invert_rigid(m: np.ndarray) -> np.ndarray:
