@@ -277,7 +277,7 @@ def separate_walks(agents: Sequence[Agent], motions: List, walk, seed: int,
     another's drawn again: ``walk(k, seed)`` makes agent k's walk; of its `redraws` other
     seeds, the walk that is closer than that in the fewest frames (then by the least) is
     kept, if better than the one it had. Agents are taken worst first; `rounds` passes;
-    at most `budget` walks drawn in all (default: one per four agents, at least 4 x
+    at most `budget` walks drawn in all (default: one per agent, at least 4 x
     `redraws`).
     With `plans`, an agent whose plan itself comes that close is left as it is (no draw
     can follow a plan better than the plan)."""
@@ -285,7 +285,7 @@ def separate_walks(agents: Sequence[Agent], motions: List, walk, seed: int,
     n = len(agents)
     hips, ft = _hips_tracks(agents, motions)
     frames = hips.shape[1]
-    budget = max(n // 4, 4 * redraws) if budget is None else int(budget)
+    budget = max(n, 4 * redraws) if budget is None else int(budget)
     lo, hi = hips.min(axis=1), hips.max(axis=1)
 
     def clearance(k, h, tracks=hips, lo=lo, hi=hi):
