@@ -169,3 +169,57 @@ def test_crowd_panel_generates_planned_streams():
     hips = _hips_tracks(rigs)
     print("closest hips from the panel:", _closest(hips))
     assert _closest(hips) >= 0.45
+
+
+def _empty(name, location, parent=None):
+    obj = bpy.data.objects.new(name, None)
+    bpy.context.scene.collection.objects.link(obj)
+    obj.location = location
+    if parent is not None:
+        obj.parent = parent
+        obj.matrix_parent_inverse = parent.matrix_world.inverted()
+    return obj
+
+
+def test_start_and_goal_empties_are_routes():
+    """Routes given by empties: generate(routes=[(start, goal)]) and "Start>Goal" names, and
+    in the panel a selected empty with its goal empty parented to it; the characters set off
+    at the start and stop near the goal, planned apart; an unknown name is refused."""
+    path = blutil.train_tiny_library()
+    blutil.enable_addon()
+    import locostyle.blender as lsb
+
+    a0, a1 = _empty("A_start", (0.3, 0.0, 0.0)), _empty("A_goal", (0.3, 9.0, 0.0))
+    b0, b1 = _empty("B_start", (-0.3, 9.0, 0.0)), _empty("B_goal", (-0.3, 0.0, 0.0))
+    rigs = lsb.generate(library=str(path), count=1, routes=[(a0, a1), "B_start>B_goal"],
+                        seed=2, body=False, bake=True, remove_drivers=True, avoid=True, name="goals")
+    assert len(rigs) == 2
+    hips = _hips_tracks(rigs)
+    for i, (start, goal) in enumerate([((0.3, 0.0), (0.3, 9.0)), ((-0.3, 9.0), (-0.3, 0.0))]):
+        assert np.linalg.norm(hips[i, 0, :2] - np.array(start)) < 0.5, (i, hips[i, 0])
+        assert np.linalg.norm(hips[i, -1, :2] - np.array(goal)) < 1.0, (i, hips[i, -1])
+    print("closest hips, empties as routes:", _closest(hips))
+    assert _closest(hips) >= 0.45
+    try:
+        lsb.generate(library=str(path), count=1, routes=["A_start>Nowhere"], body=False)
+    except ValueError as exc:
+        assert "Nowhere" in str(exc), exc
+    else:
+        raise AssertionError("a route through a missing object was accepted")
+    # the panel: a selected empty with a goal empty parented to it is a route
+    for o in list(bpy.data.objects):
+        bpy.data.objects.remove(o, do_unlink=True)
+    s = bpy.context.scene.locostyle
+    s.library_path = str(path)
+    bpy.ops.locostyle.library_open(filepath=str(path))
+    start = _empty("S", (0.0, 0.0, 0.0))
+    _empty("G", (2.0, 7.0, 0.0), parent=start)
+    start.select_set(True)
+    item = s.mix.add()
+    item.style, item.weight = "neutral", 1.0
+    s.count, s.body, s.use_routes, s.avoid = 1, False, True, True
+    assert bpy.ops.locostyle.generate(crowd_mix=True) == {'FINISHED'}
+    rigs = [o for o in bpy.data.objects if o.type == 'ARMATURE']
+    assert len(rigs) == 1
+    hips = _hips_tracks(rigs)
+    assert np.linalg.norm(hips[0, -1, :2] - np.array((2.0, 7.0))) < 1.0, hips[0, -1]

@@ -82,6 +82,17 @@ def import_bvh(path: str, as_empties: bool = False, scale: float = 0.01, **kwarg
     return importer.import_file(path, as_empties=as_empties, scale=scale, **kwargs)
 
 
+def _route_name(route) -> str:
+    """A route as ``CrowdSettings.routes`` holds it: a curve's name, or "START>...>GOAL"."""
+    if isinstance(route, bpy.types.Object):
+        return route.name
+    if isinstance(route, (list, tuple)):
+        if len(route) < 2:
+            raise ValueError(f"a route of objects needs a start and a goal, got {route!r}")
+        return ">".join(o.name if isinstance(o, bpy.types.Object) else str(o) for o in route)
+    return str(route)
+
+
 def generate(library=None, style: str | Sequence = "neutral", count: int = 1, layout: str = "LINE",
              seed: int = 0, steps: int = 10, spacing: float = 1.5, duration: float = 0.0,
              curve: bpy.types.Object | str | None = None, area: tuple[float, float] = (10.0, 10.0),
@@ -111,7 +122,9 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
     speed: (min, max) walking speeds in m/s, one drawn per character (within its style's
     range: ``locostyle.synthesis.speed_range``); ground: a mesh object (or its name) the
     characters walk on, their planted feet on its surface (along a curve); routes: curve
-    objects (or names): ``count`` characters walk each one, on its lanes, all of them
+    objects (or names), or sequences of objects (start and goal empties, with any waypoints
+    between: ``(start, goal)``; or their names joined by '>', "Start>Goal"): ``count``
+    characters walk each one, on its lanes, all of them
     planned together with ``avoid`` (crossing streams, head-on corridors); style_changes:
     ``[(metres, style), ...]``: along a curve every character changes to that style once it
     has walked so far (for example neutral, then tired after 20 m), blended over a step.
@@ -155,8 +168,7 @@ def generate(library=None, style: str | Sequence = "neutral", count: int = 1, la
                                    key_tolerance=key_tolerance, name=name,
                                    avoid=avoid, radius=radius,
                                    speed=tuple(speed) if speed is not None else None,
-                                   routes=[r.name if isinstance(r, bpy.types.Object) else str(r)
-                                           for r in (routes or [])],
+                                   routes=[_route_name(r) for r in (routes or [])],
                                    style_changes=[(float(m), str(st)) for m, st in style_changes])
     characters = crowd.build_crowd(skeleton, motion_source, settings, collection, progress)
     return [bpy.data.objects[c.armature] for c in characters]

@@ -110,8 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=parse_frames, default=None, help="A-B: the frames to render")
     p.add_argument("--samples", type=int, default=16, help="Cycles samples")
     p.add_argument("--resolution", type=int, nargs=2, default=(640, 360))
-    p.add_argument("--routes", default=None, metavar="CURVE,CURVE",
-                   help="curve objects (in --scene-file): --count characters walk each, on --lanes")
+    p.add_argument("--routes", default=None, metavar="CURVE,START>GOAL",
+                   help="routes in --scene-file: curve objects, or objects (empties) joined by '>' "
+                        "from start to goal; --count characters walk each, on --lanes")
     p.add_argument("--avoid", action="store_true",
                    help="plan the characters together so that none walks through another")
     p.add_argument("--radius", type=float, default=0.35, help="personal space with --avoid (m)")

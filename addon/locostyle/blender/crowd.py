@@ -263,10 +263,31 @@ def curve_paths(count: int, spacing: float, curve: bpy.types.Object, lanes: int 
     rows ``spacing`` apart along the curve (squeezed to leave each row at least a
     metre of path; the first row ends at the curve's end).  Returns the paths and the
     curve's height at its start (Blender Z)."""
-    pts = curve_points(curve)
+    return lane_paths(count, spacing, curve_points(curve), lanes, f"curve '{curve.name}'")
+
+
+def route_points(route: str) -> np.ndarray:
+    """(N, 3) world points of a route given by name: a curve object, or objects (empties,
+    say) joined by '>' from start to goal ("Start>Gate>Goal"), their world locations."""
+    names = [n.strip() for n in route.split(">")] if ">" in route else [route]
+    objs = [bpy.data.objects.get(n) for n in names]
+    missing = [n for n, o in zip(names, objs) if o is None]
+    if missing:
+        raise ValueError(f"route {route!r}: no object named {', '.join(map(repr, missing))}")
+    if len(objs) == 1:
+        if objs[0].type != 'CURVE':
+            raise ValueError(f"route {route!r} is not a curve object (or 'START>GOAL' objects)")
+        return curve_points(objs[0])
+    bpy.context.view_layer.update()     # world matrices of objects just placed by a script
+    return np.array([tuple(o.matrix_world.translation) for o in objs], dtype=np.float64)
+
+
+def lane_paths(count: int, spacing: float, pts: np.ndarray, lanes: int = 0, what: str = "route"
+               ) -> tuple[list[np.ndarray], float]:
+    """``curve_paths`` for a route given as world points (N, 3)."""
     ground = ground_polyline(pts)
     if len(ground) < 2:
-        raise ValueError(f"curve '{curve.name}' has fewer than two distinct points")
+        raise ValueError(f"{what} has fewer than two distinct points")
     length = float(np.sum(np.linalg.norm(np.diff(ground, axis=0), axis=1)))
     if lanes <= 0:
         lanes = count if count <= 5 else math.ceil(math.sqrt(count))
@@ -360,7 +381,8 @@ class CrowdSettings:
     avoid: bool = False              # along a curve: plan the characters together (ORCA)
     radius: float = 0.35             # ... each one's personal space (m)
     speed: tuple[float, float] | None = None   # walking speeds drawn from (min, max) m/s
-    routes: list[str] = field(default_factory=list)   # curve names: `count` characters on each
+    routes: list[str] = field(default_factory=list)   # curve names or "START>GOAL" object names:
+    #                                                   `count` characters on each
     style_changes: list[tuple[float, str]] = field(default_factory=list)  # (metres, style) marks
 
 
@@ -384,10 +406,8 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
             raise ValueError("routes need a motion source that can follow a path (a library)")
         paths, ground_z = [], None
         for route in settings.routes:
-            obj = bpy.data.objects.get(route)
-            if obj is None or obj.type != 'CURVE':
-                raise ValueError(f"route {route!r} is not a curve object")
-            part, z = curve_paths(settings.count, settings.spacing, obj, settings.lanes)
+            part, z = lane_paths(settings.count, settings.spacing, route_points(route),
+                                 settings.lanes, f"route {route!r}")
             paths += part
             ground_z = z if ground_z is None else ground_z
         count = len(paths)

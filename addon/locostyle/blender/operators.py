@@ -386,11 +386,26 @@ def _layout_curve(s) -> str | None:
 
 
 def _routes(s) -> list[str]:
-    """The selected curve objects, as routes, when the panel asks for them."""
+    """The selected routes, when the panel asks for them: every selected curve, and every
+    selected empty with an empty parented to it (start -> goal; a goal's own child empty
+    is a further waypoint: Start>Gate>Goal)."""
     if not getattr(s, "use_routes", False):
         return []
-    return sorted(o.name for o in bpy.context.view_layer.objects
-                  if o.type == 'CURVE' and o.select_get())
+    selected = [o for o in bpy.context.view_layer.objects if o.select_get()]
+    routes = [o.name for o in selected if o.type == 'CURVE']
+    for o in selected:
+        if o.type != 'EMPTY' or (o.parent is not None and o.parent.type == 'EMPTY'):
+            continue
+        chain, node = [o], o
+        while True:
+            kids = sorted((c for c in node.children if c.type == 'EMPTY'), key=lambda c: c.name)
+            if not kids:
+                break
+            node = kids[0]
+            chain.append(node)
+        if len(chain) > 1:
+            routes.append(">".join(c.name for c in chain))
+    return sorted(routes)
 
 
 def crowd_settings_from(s, styles, count, crowd_options: bool = False) -> crowd.CrowdSettings:
@@ -404,7 +419,8 @@ def crowd_settings_from(s, styles, count, crowd_options: bool = False) -> crowd.
             raise ValueError(f"speed range: min {s.speed_min:.2f} is above max {s.speed_max:.2f} m/s")
         routes = _routes(s)
         if s.use_routes and not routes:
-            raise ValueError("'Selected curves as routes' is on but no curve is selected")
+            raise ValueError("'Selected routes' is on but no curve, and no empty with a goal "
+                             "empty parented to it, is selected")
         extra = dict(avoid=s.avoid, radius=s.radius, routes=routes, variation=s.variation,
                      time_offset=s.time_offset,
                      speed=(s.speed_min, s.speed_max) if s.use_speed else None,

@@ -239,9 +239,11 @@ class LOCOSTYLE_PG_settings(bpy.types.PropertyGroup):
                                  get=_get_offset_s, set=_set_offset_s,
                                  description="Each character starts up to this many seconds late (random; "
                                              "kept in whole frames)")
-    use_routes: BoolProperty(name="Selected curves as routes", default=False,
-                             description="Every selected curve is a route: Characters walk each one, "
-                                         "on its lanes (crossing streams, head-on corridors)")
+    use_routes: BoolProperty(name="Selected routes", default=False,
+                             description="Every selected curve is a route, and every selected empty "
+                                         "with a goal empty parented to it (start -> goal): "
+                                         "Characters walk each one, on its lanes (crossing streams, "
+                                         "head-on corridors)")
     avoid: BoolProperty(name="Avoid each other", default=False,
                         description="Along curves: plan the characters together so that none walks "
                                     "through another (reciprocal avoidance)")
