@@ -13,10 +13,13 @@ DATA = Path(__file__).resolve().parent / "data"
 OLD = DATA / "library_store_v1.lib"
 
 
-def test_a_file_of_the_previous_format_loads_and_samples_as_before():
+def test_a_file_of_the_previous_format_loads_and_samples_as_before(monkeypatch):
     """tests/data/library_store_v1.lib was written by the code before lean libraries
     (store format 1, library format 2, float32, whole style decoders); its samples were
-    saved beside it by that code."""
+    saved beside it by that code, whose styled steps had no variation transfer (set off
+    here: the file, not the synthesis, is under test)."""
+    monkeypatch.setattr(synthesis, "VARIATION_TRANSFER", 0.0)
+    monkeypatch.setattr(synthesis, "EXAMPLE_VARIATION", 0.0)
     raw = OLD.read_bytes()
     assert int.from_bytes(raw[8:12], "little") == 1
     lib = Library.load(OLD)
