@@ -10,6 +10,7 @@ Commands (other tools rely on these names):
   info       LIB
   segment    FILE.bvh
   evaluate   DIR --reference FILES... [--library LIB] [--json]
+  farm       plan|slurm|status|resubmit|cancel ... (render farms; see farm --help)
 
 Exit codes: 0 success, 1 an error (the message names the file or value), 2 bad
 arguments (argparse), 130 cancelled with Ctrl-C (a library being written is left as
@@ -219,6 +220,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--action", default="walk", choices=["walk", "run"],
                    help="action used to segment primitives for the diversity (default walk)")
     e.add_argument("--json", action="store_true", help="print JSON")
+
+    f = sub.add_parser("farm", add_help=False, help="crowd shots and style training on a render farm "
+                                                    "(plan, slurm, status, resubmit, cancel; farm --help)")
+    f.add_argument("farm_args", nargs=argparse.REMAINDER)
     return p
 
 
@@ -409,14 +414,23 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
-COMMANDS = {"train": cmd_train, "add-style": cmd_add_style, "sample": cmd_sample,
+def cmd_farm(args) -> int:
+    from . import farm_cli
+    return farm_cli.cmd_farm(farm_cli.build_parser().parse_args(args.farm_args))
+
+
+COMMANDS = {"farm": cmd_farm, "train": cmd_train, "add-style": cmd_add_style, "sample": cmd_sample,
             "info": cmd_info, "segment": cmd_segment, "evaluate": cmd_evaluate}
 
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the command line; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["farm"]:   # its own parser: options such as --help belong to it
+        args = argparse.Namespace(command="farm", farm_args=argv[1:])
+    else:
+        args = parser.parse_args(argv)
     from ._native import BVHError, Cancelled, ModelError
     try:
         return COMMANDS[args.command](args)

@@ -124,6 +124,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", action="store_true",
                    help="write a crowd report beside the .blend (OUT.report.json and .png): the "
                         "closest two characters over time, route errors, foot figures")
+    p.add_argument("--stage", action="store_true",
+                   help="set up the ground, sun, camera and --engine/--resolution/--samples as "
+                        "--render does, without rendering (a render farm renders the .blend later)")
+    p.add_argument("--summary", default=None, metavar="FILE.json",
+                   help="write what was built (characters, frame range, fps, engine, resolution) "
+                        "as JSON, after the .blend is saved")
     return p
 
 
@@ -240,12 +246,14 @@ def _finish(rigs, library, args, t0) -> int:
     scene.locostyle.library_path = library
     log(f"{len(rigs)} characters, frames {scene.frame_start}-{scene.frame_end}, "
         f"{time.perf_counter() - t0:.1f} s")
-    if args.render:
+    if args.render or args.stage:
         stage_for_render(rigs, args.engine, args.resolution, args.samples)
     out = os.path.abspath(args.out)
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
     bpy.ops.wm.save_as_mainfile(filepath=out)
     log(f"saved {out}")
+    if args.summary:
+        write_summary(args.summary, out, rigs, args)
     if args.report:
         rep = write_crowd_report(rigs, os.path.splitext(out)[0] + ".report")
         log(f"crowd report: closest two characters {rep['closest_m']:.2f} m, route error max "
@@ -255,6 +263,26 @@ def _finish(rigs, library, args, t0) -> int:
         render_frames(args.render, start, end)
     log(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def write_summary(path: str, blend: str, rigs, args) -> None:
+    """What the batch built, as JSON (atomic: temp file + rename): the .blend, the number
+    of characters, the scene's frame range and fps, and the render settings."""
+    import json
+
+    scene = bpy.context.scene
+    data = {"blend": blend, "characters": len(rigs), "frame_start": int(scene.frame_start),
+            "frame_end": int(scene.frame_end), "fps": scene.render.fps / scene.render.fps_base,
+            "engine": scene.render.engine, "staged": bool(args.render or args.stage),
+            "resolution": [int(scene.render.resolution_x), int(scene.render.resolution_y)],
+            "seed": args.seed}
+    path = os.path.abspath(path)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=1)
+    os.replace(tmp, path)
+    log(f"summary {path}")
 
 
 def baked_positions(rig) -> tuple[np.ndarray, float, float]:
