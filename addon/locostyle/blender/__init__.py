@@ -56,6 +56,9 @@ def register() -> None:
     for cls in (*operators.CLASSES, *batch.CLASSES, *panels.CLASSES):
         bpy.utils.register_class(cls)
         _registered.append(cls)
+    from . import panel_farm  # the render farm (issue 14): its own settings, operators, panel
+
+    panel_farm.register()
     bpy.types.TOPBAR_MT_file_import.append(_menu_import)
     bpy.app.handlers.load_post.append(_on_load_post)
 
@@ -72,6 +75,9 @@ def unregister() -> None:
         bpy.types.TOPBAR_MT_file_import.remove(_menu_import)
     except ValueError:
         pass
+    from . import panel_farm
+
+    panel_farm.unregister()
     for cls in reversed(_registered):
         if getattr(cls, "is_registered", False):
             bpy.utils.unregister_class(cls)
