@@ -26,10 +26,24 @@ def _strips(editor):
     return getattr(editor, "strips", None) or editor.sequences  # 'strips' from Blender 4.4
 
 
-def encode_preview(frames_dir: str, first: int, last: int, fps: float, out: str) -> str:
-    """Encode frame_FIRST..frame_LAST.png of ``frames_dir`` into an H.264 MP4 with the
-    sequencer (a scene of its own), written to a temp name and renamed into ``out``."""
-    names = [f"frame_{f:04d}.png" for f in range(first, last + 1)]
+def frame_name(pattern: str, frame: int) -> str:
+    """A frame's file name from a Blender-style pattern: the last run of '#' becomes the
+    zero-padded frame number ('frame_####.png', '######.png')."""
+    import re
+
+    runs = list(re.finditer(r"#+", pattern))
+    if not runs:
+        raise ValueError(f"frame name pattern '{pattern}' has no '#' for the frame number")
+    m = runs[-1]
+    return f"{pattern[:m.start()]}{frame:0{len(m.group())}d}{pattern[m.end():]}"
+
+
+def encode_preview(frames_dir: str, first: int, last: int, fps: float, out: str,
+                   pattern: str = "frame_####.png") -> str:
+    """Encode frames FIRST..LAST of ``frames_dir`` (named by ``pattern``) into an H.264
+    MP4 with the sequencer (a scene of its own), written to a temp name and renamed into
+    ``out``."""
+    names = [frame_name(pattern, f) for f in range(first, last + 1)]
     missing = [n for n in names if not os.path.isfile(os.path.join(frames_dir, n))]
     if missing:
         raise FileNotFoundError(f"preview: {len(missing)} frame(s) missing in '{frames_dir}', e.g. {missing[0]}")
@@ -76,11 +90,12 @@ class LOCOSTYLE_OT_farm_preview(bpy.types.Operator):
         p.add_argument("--last", type=int, required=True)
         p.add_argument("--fps", type=float, default=30.0)
         p.add_argument("--out", required=True)
+        p.add_argument("--pattern", default="frame_####.png", help="frame file names, '#' = digits")
         argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
         a = p.parse_args(argv)
         try:
-            out = encode_preview(a.frames_dir, a.first, a.last, a.fps, a.out)
-        except (OSError, RuntimeError) as exc:
+            out = encode_preview(a.frames_dir, a.first, a.last, a.fps, a.out, a.pattern)
+        except (OSError, RuntimeError, ValueError) as exc:
             print(f"[locostyle] preview error: {exc}", flush=True)
             if bpy.app.background:
                 raise SystemExit(1) from None
@@ -115,10 +130,10 @@ def plan_from_panel(context) -> dict:
     return plan
 
 
-def flamenco_batch_args(context) -> str:
+def flamenco_batch_args(scene) -> str:
     """The bake's arguments for the Flamenco job type's ``locostyle_batch_args`` setting."""
-    f = context.scene.locostyle_farm
-    library = bpy.path.abspath(context.scene.locostyle.library_path)
+    f = scene.locostyle_farm
+    library = bpy.path.abspath(scene.locostyle.library_path)
     args = ["--library", library, *shot_arguments(f), "--engine", f.engine, "--resolution",
             str(f.resolution_x), str(f.resolution_y), "--samples", str(f.samples), "--stage"]
     return farm.shell_line(args)
@@ -180,7 +195,7 @@ class LOCOSTYLE_OT_farm_submit(bpy.types.Operator):
                                    "the job types in Flamenco's panel")
             return {'CANCELLED'}
         js = scene.flamenco_job_settings
-        for key, value in (("locostyle_batch_args", flamenco_batch_args(context)),
+        for key, value in (("locostyle_batch_args", flamenco_batch_args(scene)),
                            ("chunk_size", f.chunk_size), ("frames", f"{f.frame_start}-{f.frame_end}"),
                            ("locostyle_addon", __package__.rsplit(".", 1)[0])):
             if hasattr(js, key):

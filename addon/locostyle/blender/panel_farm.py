@@ -69,6 +69,12 @@ class LOCOSTYLE_PG_farm(bpy.types.PropertyGroup):
                                       "rendered (frames)")
     jobs: StringProperty(name="Jobs", default="", description="The Slurm job ids of the last submission")
 
+    @property
+    def flamenco_batch_args(self) -> str:
+        """The bake's batch arguments as one shell line: the Flamenco job type's
+        ``locostyle_batch_args`` setting evaluates this at submission."""
+        return farm_ops.flamenco_batch_args(self.id_data)
+
 
 class VIEW3D_PT_locostyle_farm(bpy.types.Panel):
     """Render farm: submit a crowd shot to Slurm or Flamenco and follow it."""
