@@ -46,8 +46,7 @@ def verify(plan: dict, frames: Optional[Sequence[int]] = None) -> Dict[str, obje
     """Check the rendered frames (all of the plan's, or ``frames``): ``{"frames": n,
     "ok": [...], "problems": {frame: reason}}``."""
     shot = plan["shot"]
-    size = [int(shot["resolution"][0] * shot.get("percentage", 100) / 100),
-            int(shot["resolution"][1] * shot.get("percentage", 100) / 100)]
+    size = shot["resolution"]         # the bake stages the scene at 100 % of it
     frames = farm.all_frames(plan) if frames is None else list(frames)
     ok: List[int] = []
     problems: Dict[int, str] = {}

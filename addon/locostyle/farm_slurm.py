@@ -89,7 +89,10 @@ def write_scripts(plan: dict, cpus_per_task: int = 1) -> Dict[str, str]:
     os.makedirs(folder, exist_ok=True)
     os.makedirs(os.path.join(plan["work_dir"], "logs"), exist_ok=True)
     work = plan["work_dir"]
-    lc = lambda *a: farm.shell_line(farm.locostyle_command(plan, *a))  # noqa: E731
+
+    def lc(*a: str) -> str:
+        return farm.shell_line(farm.locostyle_command(plan, *a))
+
     bodies: Dict[str, Tuple[bool, List[str]]] = {}
     if plan.get("training"):
         n = len(plan["training"]["tasks"])
