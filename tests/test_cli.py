@@ -36,7 +36,7 @@ def workdir(tmp_path_factory):
 
 def test_every_command_has_help():
     top = run("--help")
-    for cmd in ("train", "add-style", "sample", "info", "segment", "evaluate"):
+    for cmd in ("train", "add-style", "sample", "info", "segment", "evaluate", "farm"):
         assert cmd in top.stdout
         r = run(cmd, "--help")
         assert r.stdout.startswith("usage: python3 -m locostyle " + cmd)
