@@ -6,12 +6,14 @@ against one Blender rendering the same .blend in one process.
         [--engine CYCLES] [--samples 16] [--resolution 480 270] [--rounds 2] [--json OUT]
 
 The crowd is baked once (``farm plan --bake``: not timed, it is the same work for both);
-then, ``--rounds`` times and interleaved (single, farm, single, farm ...), the single
-render (``blender -b shot.blend -t CORES -a``) and the farm's render array plus its
-check step (``farm slurm``: 4 tasks of --cpus-per-task CORES, so one task at a time with
-the same threads as the single render; ``--cpus-per-task 1`` runs CORES tasks side by
-side) are timed by the wall clock from submission to the last frame.  Overhead =
-farm / single - 1.  The library is a tiny one trained from the bundled samples (the
+then, ``--rounds`` times back to back (single then farm, the next round farm then
+single: the other users' load drifts), the single render (``blender -b shot.blend -t
+CORES -a``) and the farm's render array plus its check step (``farm slurm``: 4 tasks of
+--cpus-per-task CORES, so one task at a time with the same threads as the single render;
+``--cpus-per-task 1`` runs CORES tasks side by side) are timed by the wall clock from
+submission to the last frame, and by CPU time (user + system: the single Blender's
+rusage, the render tasks' ``times`` at the end of their logs), which the other users'
+load disturbs far less.  Overhead = farm / single - 1.  The library is a tiny one trained from the bundled samples (the
 render cost does not depend on the library's quality).
 """
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -38,6 +41,19 @@ def sh(argv, env=None, **kw):
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(map(str, argv))} failed: {(proc.stdout + proc.stderr)[-3000:]}")
     return proc.stdout
+
+
+def task_cpu(log: Path):
+    """CPU seconds (user + system) of a render task's commands: the last line of
+    its log, printed by bash's ``times`` (the scripts' EXIT trap); None without it."""
+    import re
+
+    lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    m = re.fullmatch(r"(\d+)m([\d.]+)s (\d+)m([\d.]+)s", lines[-1].strip()) if lines else None
+    if not m:
+        return None
+    a, b, c, d = m.groups()
+    return 60 * int(a) + float(b) + 60 * int(c) + float(d)
 
 
 def main() -> int:
@@ -81,22 +97,29 @@ def main() -> int:
     summary = farm.read_summary(plan)
     assert summary["frame_end"] >= args.frames, f"the walks are too short: {summary}"
 
-    single_times, farm_times, task_rows = [], [], []
+    single_times, single_cpus, farm_times, task_rows = [], [], [], []
     with PrivateCluster(folder / "cluster") as cluster:
         env["SLURM_CONF"] = str(cluster.conf)
         os.environ["SLURM_CONF"] = str(cluster.conf)
-        for r in range(args.rounds):
-            # single process
-            ref = folder / "single"
+        ref = folder / "single"
+
+        def run_single(r):
             shutil.rmtree(ref, ignore_errors=True)
             load = os.getloadavg()[0]
+            ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.perf_counter()
             sh([plan["blender"], "-b", "--factory-startup", plan["shot"]["blend"], "-o", ref / "frame_####",
                 "-F", "PNG", "-x", "1", "-t", cores, "-s", 1, "-e", args.frames, "-a"], timeout=7200)
             single = time.perf_counter() - t0
+            ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
             single_times.append(single)
-            print(f"round {r + 1}: single process {single:.1f} s (load before {load:.2f})", flush=True)
-            # the farm: render array + check, from submission to the check's end
+            single_cpus.append(cpu)
+            print(f"round {r + 1}: single process {single:.1f} s, CPU {cpu:.1f} s "
+                  f"(load before {load:.2f})", flush=True)
+
+        def run_farm(r):
+            # the render array + the check, from the submission to the last frame / the check's end
             shutil.rmtree(plan["shot"]["output_dir"], ignore_errors=True)
             for name in ("check.json", "preview.mp4", "slurm.json"):
                 if (work / name).exists():
@@ -115,15 +138,24 @@ def main() -> int:
                 time.sleep(0.2)
             total = time.perf_counter() - t0
             assert st["state"] == "done", st
-            farm_times.append({"render": render_done, "with_check": total})
             tasks = farm_slurm.job_tasks(render_id)
+            farm_cpu = 0.0
             for k in sorted(tasks):
                 info = sh(["scontrol", "show", "job", "-o", tasks[k]["job"]], env=env)
                 fields = dict(t.split("=", 1) for t in info.split() if "=" in t)
-                task_rows.append({"round": r + 1, "task": k, "run": fields.get("RunTime")})
+                cpu = task_cpu(work / "logs" / f"render_{render_id}_{k}.log")
+                farm_cpu += cpu or 0.0
+                task_rows.append({"round": r + 1, "task": k, "run": fields.get("RunTime"), "cpu_s": cpu})
+            farm_times.append({"render": render_done, "with_check": total, "cpu": farm_cpu})
             print(f"round {r + 1}: farm {render_done:.1f} s to the last frame, {total:.1f} s with the "
-                  f"check and preview (load before {load:.2f}); overhead "
-                  f"{100 * (render_done / single - 1):+.1f} %", flush=True)
+                  f"check and preview, CPU {farm_cpu:.1f} s (load before {load:.2f})", flush=True)
+
+        for r in range(args.rounds):
+            # alternate which goes first: the other users' load drifts within a round
+            for step in ((run_single, run_farm) if r % 2 == 0 else (run_farm, run_single)):
+                step(r)
+            print(f"round {r + 1}: overhead wall {100 * (farm_times[-1]['render'] / single_times[-1] - 1):+.1f} %, "
+                  f"CPU {100 * (farm_times[-1]['cpu'] / single_cpus[-1] - 1):+.1f} %", flush=True)
             # the farm's frames are the single render's frames
             from PIL import Image
             import numpy as np
@@ -135,10 +167,12 @@ def main() -> int:
     best_farm = min(t["render"] for t in farm_times)
     res = {"characters": summary["characters"], "frames": args.frames, "chunks": args.chunks,
            "engine": args.engine, "samples": args.samples, "resolution": list(args.resolution),
-           "cores": cores, "cpus_per_task": cpt, "single_s": single_times, "farm": farm_times,
+           "cores": cores, "cpus_per_task": cpt, "single_s": single_times, "single_cpu_s": single_cpus,
+           "farm": farm_times,
            "tasks": task_rows, "overhead_best": best_farm / best_single - 1,
            "overhead_mean": (sum(t["render"] for t in farm_times) / len(farm_times))
            / (sum(single_times) / len(single_times)) - 1,
+           "overhead_cpu_mean": sum(t["cpu"] for t in farm_times) / sum(single_cpus) - 1,
            "per_frame_s": best_single / args.frames, "date": time.strftime("%Y-%m-%d")}
     print(json.dumps(res, indent=1))
     if args.json:

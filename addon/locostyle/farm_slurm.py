@@ -68,7 +68,8 @@ def _header(plan: dict, stage: str, array: bool, cpus: int) -> List[str]:
     name = os.path.basename(plan["work_dir"].rstrip("/")) or "farm"
     out = os.path.join(logs, f"{stage}_%A_%a.log" if array else f"{stage}_%j.log")
     lines = ["#!/bin/bash", f"#SBATCH --job-name=ls-{stage}-{name}", f"#SBATCH --output={out}",
-             f"#SBATCH --cpus-per-task={cpus}", "set -euo pipefail"]
+             f"#SBATCH --cpus-per-task={cpus}", "set -euo pipefail",
+             "trap times EXIT   # the CPU time of the task and its children, at the end of the log"]
     for key, value in farm.task_env(plan).items():
         lines.append(f"export {key}={shlex.quote(value)}")
     lines.append(f"cd {shlex.quote(plan['work_dir'])}")
