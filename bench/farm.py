@@ -66,6 +66,7 @@ def main() -> int:
     ap.add_argument("--resolution", type=int, nargs=2, default=(480, 270))
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--cpus-per-task", type=int, default=0, help="0: all cores (one task at a time)")
+    ap.add_argument("--poll", type=float, default=3.0, help="seconds between status polls (default 3)")
     ap.add_argument("--keep", default=None, help="work in this folder and keep it")
     ap.add_argument("--json", default=None, help="write the figures here")
     args = ap.parse_args()
@@ -128,15 +129,17 @@ def main() -> int:
             t0 = time.perf_counter()
             made = farm_slurm.submit(plan, cpus_per_task=cpt)
             render_id = next(m["job_id"] for m in made if m["stage"] == "render")
-            render_done = None
+            t0_wall = time.time()
             while True:
+                # slow polling: one status() costs about 50 ms of CPU (scontrol), which a
+                # 0.2 s poll took from the renders (measured: about +10 % wall on 2 cores)
+                time.sleep(args.poll)
                 st = farm_slurm.status(plan)
-                if render_done is None and st["stages"]["render"]["done"] == args.chunks:
-                    render_done = time.perf_counter() - t0
                 if not any(t["active"] for s in st["stages"].values() for t in s["tasks"]):
                     break
-                time.sleep(0.2)
             total = time.perf_counter() - t0
+            # the last frame's write time: exact, whatever the polling interval
+            render_done = max(os.path.getmtime(farm.frame_path(plan, f)) for f in farm.all_frames(plan)) - t0_wall
             assert st["state"] == "done", st
             tasks = farm_slurm.job_tasks(render_id)
             farm_cpu = 0.0
