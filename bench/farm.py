@@ -126,10 +126,9 @@ def main() -> int:
                 if (work / name).exists():
                     (work / name).unlink()
             load = os.getloadavg()[0]
-            t0 = time.perf_counter()
+            t0, t0_wall = time.perf_counter(), time.time()
             made = farm_slurm.submit(plan, cpus_per_task=cpt)
             render_id = next(m["job_id"] for m in made if m["stage"] == "render")
-            t0_wall = time.time()
             while True:
                 # slow polling: one status() costs about 50 ms of CPU (scontrol), which a
                 # 0.2 s poll took from the renders (measured: about +10 % wall on 2 cores)
