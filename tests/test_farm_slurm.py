@@ -132,7 +132,7 @@ def test_shot_bake_render_array_kill_resubmit_check(cluster, tiny_library, tmp_p
     for f in range(1, 17):
         a = read_png(work / "frames" / f"frame_{f:04d}.png")
         b = read_png(ref / f"frame_{f:04d}.png")
-        assert a.shape == (90, 160, 4) and np.array_equal(a, b), f"frame {f} differs"
+        assert a.shape == (90, 160, 4) and np.array_equal(a, b), f"frame {f} differs: {a.shape} {b.shape} {np.abs(a.astype(int) - b.astype(int)).max() if a.shape == b.shape else None} {(a != b).any(axis=-1).sum() if a.shape == b.shape else None}"
     assert read_png(ref / "frame_0008.png")[..., :3].std() > 1.0       # not a blank frame
 
     # nothing left to do: a second resubmit submits nothing
