@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
+from test_farm_slurm import assert_same_frame
 
 NODE = shutil.which("node")
 BLENDER = shutil.which("blender")
@@ -123,5 +124,5 @@ def test_compiled_commands_render_the_single_machine_frames(tmp_path):
     for f in range(1, 10):
         a = np.asarray(Image.open(out_dir / f"{f:06d}.png").convert("RGBA"))
         b = np.asarray(Image.open(ref / f"frame_{f:04d}.png").convert("RGBA"))
-        assert a.shape == (90, 160, 4) and np.array_equal(a, b), f"frame {f} differs"
+        assert_same_frame(a, b, f"frame {f}")
     assert b[..., :3].std() > 1.0

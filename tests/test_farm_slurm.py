@@ -74,6 +74,18 @@ def read_png(path):
         return np.asarray(im.convert("RGBA"))
 
 
+def assert_same_frame(a, b, what):
+    """The same frame from two renders of the same .blend. Workbench on Mesa's software
+    rasteriser (threaded) is not bit-exact from run to run: CI once saw 2 pixels of
+    14,400 one level apart in a frame no farm task had touched twice. Allowed: at most
+    one level, in at most 0.1 % of the pixels."""
+    assert a.shape == b.shape == (90, 160, 4), (what, a.shape, b.shape)
+    diff = np.abs(a.astype(int) - b.astype(int))
+    changed = int(diff.any(axis=-1).sum())
+    assert diff.max() <= 1 and changed <= a.shape[0] * a.shape[1] // 1000, \
+        f"{what} differs: {changed} pixels, by up to {diff.max()} levels"
+
+
 def test_shot_bake_render_array_kill_resubmit_check(cluster, tiny_library, tmp_path):
     from locostyle import farm, farm_slurm
 
@@ -132,7 +144,7 @@ def test_shot_bake_render_array_kill_resubmit_check(cluster, tiny_library, tmp_p
     for f in range(1, 17):
         a = read_png(work / "frames" / f"frame_{f:04d}.png")
         b = read_png(ref / f"frame_{f:04d}.png")
-        assert a.shape == (90, 160, 4) and np.array_equal(a, b), f"frame {f} differs: {a.shape} {b.shape} {np.abs(a.astype(int) - b.astype(int)).max() if a.shape == b.shape else None} {(a != b).any(axis=-1).sum() if a.shape == b.shape else None}"
+        assert_same_frame(a, b, f"frame {f}")
     assert read_png(ref / "frame_0008.png")[..., :3].std() > 1.0       # not a blank frame
 
     # nothing left to do: a second resubmit submits nothing
