@@ -17,7 +17,9 @@ def test_a_file_of_the_previous_format_loads_and_samples_as_before(monkeypatch):
     """tests/data/library_store_v1.lib was written by the code before lean libraries
     (store format 1, library format 2, float32, whole style decoders); its samples were
     saved beside it by that code, whose styled steps had no variation transfer (set off
-    here: the file, not the synthesis, is under test)."""
+    here: the file, not the synthesis, is under test). Bit for bit with the numpy that
+    wrote them (Debian 12's); other numpy versions round a few float32 sums differently
+    (the chroots' 2.x: 1 ulp), so there the samples must agree to float32 rounding."""
     monkeypatch.setattr(synthesis, "VARIATION_TRANSFER", 0.0)
     monkeypatch.setattr(synthesis, "EXAMPLE_VARIATION", 0.0)
     raw = OLD.read_bytes()
@@ -25,12 +27,20 @@ def test_a_file_of_the_previous_format_loads_and_samples_as_before(monkeypatch):
     lib = Library.load(OLD)
     assert lib.version == 2 and lib.weights == "fp32" and lib.styles == ["neutral", "proud"]
     expected = np.load(DATA / "library_store_v1_expected.npz")
+    same_numpy = np.__version__.startswith("1.24.")
+
+    def check(actual, desired, atol):
+        if same_numpy:
+            np.testing.assert_array_equal(actual, desired)
+        else:
+            np.testing.assert_allclose(actual, desired, rtol=1e-5, atol=atol)
+
     for style in lib.styles:
         clips, dur = synthesis.sample_steps(lib, "walk_leftStance", style, 3, seed=7)
-        np.testing.assert_array_equal(clips, expected[style + "_clips"])
-        np.testing.assert_array_equal(dur, expected[style + "_dur"])
+        check(clips, expected[style + "_clips"], 1e-6)
+        check(dur, expected[style + "_dur"], 1e-7)
     g = synthesis.generate_motion(lib, style="proud", steps=4, seed=3)
-    np.testing.assert_array_equal(g.positions, expected["proud_positions"])
+    check(g.positions, expected["proud_positions"], 1e-4)
 
 
 @pytest.mark.parametrize("weights,tol", [("fp32", 1e-6), ("fp16", 2e-3), ("bf16", 2e-2)])
