@@ -23,7 +23,9 @@ JOB_TYPE_FILE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__f
 # ---- the preview encoder (Blender's own sequencer) ----------------------------------------
 
 def _strips(editor):
-    return getattr(editor, "strips", None) or editor.sequences  # 'strips' from Blender 4.4
+    """The sequencer's strip collection: ``strips`` from Blender 4.4 (``sequences`` went in
+    5.0), ``sequences`` before. (An empty ``strips`` is falsy: test for the attribute.)"""
+    return editor.strips if hasattr(editor, "strips") else editor.sequences
 
 
 def frame_name(pattern: str, frame: int) -> str:
