@@ -64,7 +64,10 @@ def encode_preview(frames_dir: str, first: int, last: int, fps: float, out: str,
     scene.render.resolution_percentage = 100
     scene.render.fps = max(1, round(fps))
     scene.render.fps_base = scene.render.fps / fps if fps > 0 else 1.0
-    scene.render.image_settings.file_format = 'FFMPEG'
+    settings = scene.render.image_settings
+    if hasattr(settings, "media_type"):   # Blender 5: a movie is a media type of its own
+        settings.media_type = 'VIDEO'
+    settings.file_format = 'FFMPEG'
     scene.render.ffmpeg.format = 'MPEG4'
     scene.render.ffmpeg.codec = 'H264'
     scene.render.ffmpeg.constant_rate_factor = 'MEDIUM'
