@@ -103,15 +103,19 @@ def test_shot_bake_render_array_kill_resubmit_check(cluster, tiny_library, tmp_p
     deps = subprocess.run(["scontrol", "show", "job", "-o", render], capture_output=True, text=True).stdout
     assert f"afterok:{bake}" in deps
 
-    # kill chunk 1 while it renders
-    deadline = time.monotonic() + 180
+    # chunk 1 fails: held while the bake runs (so it cannot have finished first, as a kill
+    # while it rendered sometimes came too late on a loaded machine), then cancelled once
+    # the other chunks are done (a chunk killed mid-frame leaves a file without its end
+    # marker: test_farm.py checks that the frame check refuses those)
+    subprocess.run(["scontrol", "hold", f"{render}_1"], check=True, capture_output=True)
+    deadline = time.monotonic() + 240
     while True:
-        t1 = farm_slurm.job_tasks(render).get(1, {})
-        if t1.get("state") == "RUNNING":
+        tasks_now = farm_slurm.job_tasks(render)
+        if all(tasks_now.get(k, {}).get("state") == "COMPLETED" for k in (0, 2, 3)):
             break
-        assert t1.get("state") in (None, "PENDING"), f"chunk 1 ended before it could be killed: {t1}"
-        assert time.monotonic() < deadline, "chunk 1 never started"
-        time.sleep(0.1)
+        assert tasks_now.get(1, {}).get("state") in (None, "PENDING"), tasks_now
+        assert time.monotonic() < deadline, f"the other chunks never finished: {tasks_now}"
+        time.sleep(0.5)
     subprocess.run(["scancel", f"{render}_1"], check=True)
     st = farm_slurm.wait(plan, timeout=240, poll=0.5)
     assert st["state"] == "failed", st
