@@ -19,16 +19,7 @@ import sys
 from typing import List, Optional
 
 from . import farm
-
-
-def _pos_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
+from .cli import _positive_int as _pos_int
 
 
 def _frames(text: str):
