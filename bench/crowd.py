@@ -106,6 +106,15 @@ def scale_scene(n: int, seed: int = 0, size: float = 60.0):
     return out
 
 
+def end_speed_m_s(positions: np.ndarray, frame_time: float, seconds: float = 0.1) -> float:
+    """The fastest any of the hips and the foot joints moves over the walk's last
+    ``seconds`` (m/s): about 0 when the agent arrives standing."""
+    from locostyle import skeleton as sk
+    k = max(2, int(round(seconds / frame_time)) + 1)
+    p = np.asarray(positions)[-k:][:, [0, sk.FOOT_L, sk.TOES_L, sk.FOOT_R, sk.TOES_R]]
+    return float((np.linalg.norm(np.diff(p, axis=0), axis=2) / frame_time).max())
+
+
 def judge(lib, agents, motions, plans) -> dict:
     """The closest approach, arrivals and timing of synthesised motions."""
     trip = [(g.positions, g.frame_time, a.delay) for a, g in zip(agents, motions)]
@@ -114,7 +123,8 @@ def judge(lib, agents, motions, plans) -> dict:
                      for a, g in zip(agents, motions)])
     free = np.array([synthesis.Polyline(a.route).length / p.speed for a, p in zip(agents, plans)])
     took = np.array([g.n_frames * g.frame_time for g in motions])
-    return {"agents": len(agents), "closest_m": closest,
+    end_speed = np.array([end_speed_m_s(g.positions, g.frame_time) for g in motions])
+    return {"end_speed_max_m_s": float(end_speed.max()),"agents": len(agents), "closest_m": closest,
             "share_of_frames_closer_than_0.45_m": float((per_frame < 0.45).mean()), "stop_from_goal_max_m": float(stop.max()),
             "stop_from_goal_mean_m": float(stop.mean()), "time_ratio_max": float((took / free).max()),
             "time_ratio_mean": float((took / free).mean())}
@@ -137,11 +147,18 @@ def main(argv=None) -> int:
         poly = synthesis.Polyline(route)
         rows = []
         for k in range(8):
-            g = synthesis.generate_motion(lib, style=args.style, seed=500 + k, path=route)
+            g = synthesis.generate_motion(lib, style=args.style, seed=500 + k, path=route,
+                                          arrive="stand")
             d, _ = poly.distance(g.positions[:, 0, [0, 2]].astype(np.float64))
-            rows.append((d.mean(), d.max(), float(np.linalg.norm(g.positions[-1, 0, [0, 2]] - route[-1]))))
+            rows.append((d.mean(), d.max(), float(np.linalg.norm(g.positions[-1, 0, [0, 2]] - route[-1])),
+                         end_speed_m_s(g.positions, g.frame_time)))
+            if args.out:
+                Path(args.out).mkdir(parents=True, exist_ok=True)
+                export.write_bvh(Path(args.out) / f"route_{k:02d}.bvh", g.positions, lib.skeleton,
+                                 g.frame_time)
         r = np.array(rows)
-        res.update(mean_m=float(r[:, 0].mean()), max_m=float(r[:, 1].max()), stop_max_m=float(r[:, 2].max()))
+        res.update(mean_m=float(r[:, 0].mean()), max_m=float(r[:, 1].max()), stop_max_m=float(r[:, 2].max()),
+                   end_speed_max_m_s=float(r[:, 3].max()))
     else:
         make = {"corridor": corridor, "crossing": crossing,
                 "scale": lambda: scale_scene(args.agents)}[args.scenario]

@@ -328,3 +328,46 @@ def test_example_variation_adds_the_examples_own_steps(lib, monkeypatch, tmp_pat
                                  np.ascontiguousarray(lib.posterior(prim)[idx, :k]), idx),
         synthesis._decode(lib, prim, "neutral", len(idx), 5,
                           np.ascontiguousarray(lib.posterior(prim)[idx, :k])))
+
+
+def test_settle_comes_to_rest_on_the_same_spot():
+    """The last 0.4 s played out over 0.8 s: speed falls smoothly to zero, the pose ends on
+    the last frame, and the ground distance and turn covered stay the source's."""
+    from locostyle import features
+    ft = 1.0 / 30
+    f = np.zeros((90, 66), np.float32)
+    f[:, features.VELOCITY_Z] = 1.3 + 0.1 * np.sin(np.arange(90) / 5.0)
+    f[:, features.TURN_VELOCITY] = 0.3
+    f[:, :63] = np.arange(90, dtype=np.float32)[:, None] / 90.0
+    g = stitching.settle(f, ft)
+    k = int(round(stitching.SETTLE_SECONDS / ft))
+    assert g.shape == (90 + k, 66)
+    np.testing.assert_array_equal(g[: 90 - k], f[: 90 - k])
+    np.testing.assert_allclose(g[-1, :63], f[-1, :63], atol=1e-6)
+    assert g[-1, features.VELOCITY_Z] == pytest.approx(0.0, abs=1e-6)
+    v = g[:, features.VELOCITY_Z]
+    assert np.all(np.diff(v[90 - k:]) <= 1e-6)       # slowing down from the junction on
+    assert np.abs(np.diff(v)).max() < 0.1            # no jump in speed (m/s per frame)
+    for ch in (features.VELOCITY_Z, features.TURN_VELOCITY):
+        assert g[:, ch].sum() == pytest.approx(f[:, ch].sum(), rel=1e-5)
+    a = features.features_to_positions(f * np.float32([0] * 63 + [1, 1, 1]), ft)
+    b = features.features_to_positions(g * np.float32([0] * 63 + [1, 1, 1]), ft)
+    assert np.linalg.norm(a[-1, 0, [0, 2]] - b[-1, 0, [0, 2]]) < 0.05
+
+
+def test_arrive_standing_ends_at_rest_with_both_feet_down(lib):
+    """arrive="stand": the walk ends at rest (hips and feet still over the last 0.1 s)
+    near where the walking ending stops; arrive="walk" ends still moving."""
+    path = np.array([[0.0, 0.0], [0.0, 6.0]])
+    ends = {}
+    for arrive in ("walk", "stand"):
+        g = synthesis.generate_motion(lib, steps=8, seed=2, path=path, arrive=arrive)
+        p, ft = g.positions, g.frame_time
+        hips = np.linalg.norm(np.diff(p[-4:, 0, [0, 2]], axis=0), axis=1) / ft
+        feet = np.linalg.norm(np.diff(p[-4:][:, [sk.FOOT_L, sk.FOOT_R]], axis=0), axis=2) / ft
+        ends[arrive] = (hips.max(), feet.max(), p[-1, 0, [0, 2]])
+    assert ends["walk"][0] > 0.05
+    assert ends["stand"][0] < 0.2 * ends["walk"][0] and ends["stand"][1] < 0.02
+    assert np.linalg.norm(ends["stand"][2] - ends["walk"][2]) < 0.3
+    with pytest.raises(ValueError, match="arrive"):
+        synthesis.generate_motion(lib, steps=4, arrive="run")

@@ -350,7 +350,7 @@ def _walk_agent(library: Library, a: Agent, p: Plan, seed: int, action: str, gro
     g = synthesis.generate_motion(library, style=a.style, seed=seed, path=path,
                                   action=action, speed=profile, ground=ground,
                                   style_changes=a.style_changes,
-                                  path_lookahead=TRACK_LOOKAHEAD)
+                                  path_lookahead=TRACK_LOOKAHEAD, arrive="stand")
     return retime_to_plan(g, path, marks, t_at)
 
 

@@ -196,6 +196,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--action", default=None, help="action (default: the library's first)")
     s.add_argument("--units", choices=["cm", "m", "mm"], default="cm", help="BVH units (default cm)")
     s.add_argument("--no-clean", action="store_true", help="skip the foot clean-up")
+    s.add_argument("--arrive", choices=["walk", "stand"], default="walk",
+                   help="how each walk ends: walk (default) ends on its last touchdown at "
+                        "walking speed; stand slows the last 0.4 s down to rest on it, both "
+                        "feet planted")
 
     i = sub.add_parser("info", help="describe a library",
                        description="Describe a style library: styles, networks, primitives, "
@@ -312,7 +316,8 @@ def cmd_sample(args) -> int:
     for k in range(args.count):
         g = synthesis.generate_motion(lib, style=args.style, steps=args.steps, seed=args.seed + k,
                                       path=path, action=action, candidates=args.candidates,
-                                      path_mode=args.path_mode, clean=not args.no_clean)
+                                      path_mode=args.path_mode, clean=not args.no_clean,
+                                      arrive=args.arrive)
         stem = os.path.join(args.out, f"{args.style}_{k:03d}")
         motion = export.positions_to_motion(g.positions, lib.skeleton, g.frame_time, args.units)
         bvh.write(stem + ".bvh", motion)

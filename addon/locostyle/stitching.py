@@ -81,3 +81,43 @@ def integrate_root(clips: np.ndarray, durations: np.ndarray, position: Sequence[
     traj[:, 1:, 0] = position[0] + np.cumsum(dx, axis=1)
     traj[:, 1:, 1] = position[1] + np.cumsum(dz, axis=1)
     return traj, traj[:, -1], h[:, -1]
+
+
+#: seconds of the walk's end that ``settle`` plays out slowing down (twice as long)
+SETTLE_SECONDS = 0.4
+
+
+def settle(features: np.ndarray, frame_time: float,
+           seconds: float = SETTLE_SECONDS) -> np.ndarray:
+    """The walk brought to rest on its last frame: its last ``seconds`` are played out
+    over twice that time at a rate falling smoothly from 1 to 0 (``1 - smoothstep``), so
+    the root's velocity and acceleration are continuous and end at zero, on the same
+    spot and heading as before (the same ground distance is covered, only more slowly).
+    The last frame is the final touchdown, both feet planted: the character arrives
+    standing. Returns (F + about seconds / frame_time, 66) features."""
+    f = np.asarray(features, dtype=np.float32)
+    n = f.shape[0]
+    k = int(round(float(seconds) / float(frame_time)))
+    k = min(k, n - 1)
+    if k < 2:
+        return f.copy()
+    head, tail = f[: n - k - 1], f[n - k - 1:]          # tail: k + 1 frames, k intervals
+    m = 2 * k                                           # the tail's intervals, played out
+    u = np.arange(m + 1, dtype=np.float64) / m
+    rate = 1.0 - u * u * (3.0 - 2.0 * u)                # 1 -> 0, flat at both ends
+    # source position (in tail intervals) reached at each new frame: the integral of the
+    # rate, 2k * (u - u^3 + u^4 / 2), which ends at k
+    src = m * (u - u ** 3 + 0.5 * u ** 4)
+    src = np.clip(src, 0.0, float(k))
+    i0 = np.minimum(np.floor(src).astype(np.int64), k - 1)
+    w = (src - i0)[:, None]
+    out = (1.0 - w) * tail[i0].astype(np.float64) + w * tail[i0 + 1].astype(np.float64)
+    out[:, [VELOCITY_X, VELOCITY_Z, TURN_VELOCITY]] *= rate[:, None]
+    # the sums of the frames after the junction, as the integration sees them: kept equal
+    # to the source's (the rule above is exact only in the limit of many frames)
+    for ch in ((VELOCITY_X, VELOCITY_Z), (TURN_VELOCITY,)):
+        want = np.linalg.norm(tail[1:, ch].astype(np.float64).sum(axis=0))
+        got = np.linalg.norm(out[1:, ch].sum(axis=0))
+        if got > 1e-9 and want > 1e-9:
+            out[1:, ch] *= want / got
+    return np.concatenate([head, out.astype(np.float32)], axis=0)

@@ -51,7 +51,7 @@ from . import skeleton as sk
 from .footclean import clean_feet, smoothstep
 from .library import NEUTRAL, Library
 from .pathfollow import follow_path, root_track, travel_distance
-from .stitching import DEFAULT_BLEND, integrate_root, stitch
+from .stitching import DEFAULT_BLEND, integrate_root, settle, stitch
 from .windows import resample
 
 DEFAULT_CANDIDATES = 300
@@ -59,6 +59,9 @@ DEFAULT_CANDIDATES = 300
 #: bends the root's heading onto the path (``pathfollow``); "select" keeps, per step, the
 #: one of ``candidates`` samples whose root lands nearest the path (docs/quality.md)
 PATH_MODES = ("steer", "select")
+#: how a walk ends (``generate_motion(arrive=...)``): at walking speed on the last
+#: touchdown, or slowed down to stand on it (``stitching.settle``)
+ARRIVALS = ("walk", "stand")
 DEFAULT_PATH_MODE = "steer"
 #: Gaussian smoothing (frames) of the stitched 66-number frames: the decoder's small
 #: errors, squeezed from the window length back to a step's real duration, become
@@ -686,7 +689,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                     z: str = DEFAULT_Z, rigid: bool = True, straight: bool = True,
                     smooth: Optional[float] = None, path_mode: Optional[str] = None,
                     speed=None, ground=None, style_changes: Sequence[Tuple[float, str]] = (),
-                    path_lookahead: Optional[float] = None) -> GeneratedMotion:
+                    path_lookahead: Optional[float] = None,
+                    arrive: str = "walk") -> GeneratedMotion:
     """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres;
     path_mode "steer" or "select" (``PATH_MODES``; None: "select" when `candidates` is
     given, else "steer"); speed: target walking speed (m/s), or a function of the metres
@@ -696,7 +700,12 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     (``terrain.place_on_ground``; with ``clean=True``); style_changes: (metres walked,
     style) marks from which the walk changes style, cross-fading over the first step of
     the new style; path_lookahead: metres ahead on the path the walk aims at
-    (``pathfollow.LOOKAHEAD``; smaller follows tighter, for planned crowd tracks)."""
+    (``pathfollow.LOOKAHEAD``; smaller follows tighter, for planned crowd tracks);
+    arrive: "walk" ends on the last step's touchdown at walking speed, "stand" slows the
+    last ``stitching.SETTLE_SECONDS`` down to rest on that touchdown, both feet planted, on
+    the same spot (``ARRIVALS``; a crowd agent arriving at its goal)."""
+    if arrive not in ARRIVALS:
+        raise ValueError(f"arrive must be one of {ARRIVALS}, got {arrive!r}")
     t0 = time.perf_counter()
     library.check_style(style)
     graph = library.graph(action)
@@ -824,6 +833,10 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
         ahead = np.array([math.sin(start_heading), math.cos(start_heading)])
         line = Polyline(np.stack([start_pos, start_pos + ahead * (travel_distance(feats, ft) + 5.0)]))
         feats, start_heading = follow_path(feats, ft, line, float(start_heading))
+    if arrive == "stand":
+        n0 = feats.shape[0]
+        feats = settle(feats, ft)
+        spans = list(spans[:-1]) + [(spans[-1][0], spans[-1][1] + feats.shape[0] - n0)]
     positions = features.features_to_positions(feats, ft, start_position=tuple(start_pos),
                                                start_heading=float(start_heading))
     before = after = float("nan")

@@ -59,14 +59,16 @@ def forget_libraries() -> None:
 def library_source(lib, action: str = "walk", ground=None) -> MotionSource:
     """Motions sampled from a trained library by the core's synthesis; with ``path`` the
     synthesis walks along it (the number of steps then follows from its length); with
-    ``speed`` (m/s) at that pace; with ``ground`` (a core ``f(x, z) -> y``) on that terrain."""
+    ``speed`` (m/s) at that pace, coming to rest standing at the path's end; with
+    ``ground`` (a core ``f(x, z) -> y``) on that terrain."""
     from .. import synthesis
 
     def source(style: str, seed: int, steps: int, path: np.ndarray | None = None,
                speed: float | None = None, style_changes=()):
         motion = synthesis.generate_motion(lib, style=style, steps=steps, seed=seed, action=action,
                                            path=path, speed=speed, ground=ground,
-                                           style_changes=style_changes)
+                                           style_changes=style_changes,
+                                           arrive="walk" if path is None else "stand")
         return np.asarray(motion.positions, dtype=np.float32), float(motion.frame_time)
 
     source.library = lib
