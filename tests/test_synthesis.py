@@ -356,8 +356,8 @@ def test_settle_comes_to_rest_on_the_same_spot():
 
 
 def test_arrive_standing_ends_at_rest_with_both_feet_down(lib):
-    """arrive="stand": the walk ends at rest (hips and feet still over the last 0.1 s)
-    near where the walking ending stops; arrive="walk" ends still moving."""
+    """arrive="stand": the walk ends at rest (hips and feet still over the last 0.1 s),
+    both feet flat, near where the walking ending stops; arrive="walk" ends still moving."""
     path = np.array([[0.0, 0.0], [0.0, 6.0]])
     ends = {}
     for arrive in ("walk", "stand"):
@@ -366,8 +366,35 @@ def test_arrive_standing_ends_at_rest_with_both_feet_down(lib):
         hips = np.linalg.norm(np.diff(p[-4:, 0, [0, 2]], axis=0), axis=1) / ft
         feet = np.linalg.norm(np.diff(p[-4:][:, [sk.FOOT_L, sk.FOOT_R]], axis=0), axis=2) / ft
         ends[arrive] = (hips.max(), feet.max(), p[-1, 0, [0, 2]])
+        if arrive == "stand":   # both heels down: each ankle at its floor height
+            for joint in (sk.FOOT_L, sk.FOOT_R):
+                assert p[-1, joint, 1] - np.percentile(p[:, joint, 1], 5) < 0.02
     assert ends["walk"][0] > 0.05
     assert ends["stand"][0] < 0.2 * ends["walk"][0] and ends["stand"][1] < 0.02
     assert np.linalg.norm(ends["stand"][2] - ends["walk"][2]) < 0.3
     with pytest.raises(ValueError, match="arrive"):
         synthesis.generate_motion(lib, steps=4, arrive="run")
+
+
+def test_rest_feet_puts_a_raised_heel_down_and_keeps_the_other_foot(lib):
+    """The right heel lifted 6 cm over a walk's last 12 frames: rest_feet brings that ankle
+    back down to its floor, keeps the left ankle where it stands, the ankle-toe length,
+    and every frame before them (but the few the lowered body fades in over)."""
+    from locostyle import footclean
+    p = synthesis.generate_motion(lib, steps=6, seed=1).positions.copy()
+    ra, rt = sk.FOOT_R, sk.TOES_R
+    floor = float(np.percentile(p[:, ra, 1], 5))
+    down = np.flatnonzero(p[:, ra, 1] - floor < 0.01)
+    p = p[: down[-1] + 1]             # ending on a frame with the right foot down
+    for j, f in enumerate(range(len(p) - 12, len(p))):   # the foot turned about its toe
+        v = p[f, ra] - p[f, rt]
+        dy = floor + 0.06 * j / 11 - p[f, rt, 1]
+        k = np.sqrt(max(v @ v - dy * dy, 0.0)) / np.hypot(v[0], v[2])
+        p[f, ra] = p[f, rt] + np.array([v[0] * k, dy, v[2] * k])
+    bones = lib.skeleton.bone_lengths()
+    out = footclean.rest_feet(p, 12, bones)
+    assert p[-1, ra, 1] - floor > 0.05 and out[-1, ra, 1] - floor < 0.02
+    assert np.linalg.norm(out[-1, sk.FOOT_L] - p[-1, sk.FOOT_L]) < 0.06
+    foot = lambda q: np.linalg.norm(q[-1, rt] - q[-1, ra])
+    assert foot(out) == pytest.approx(foot(p), abs=1e-4)
+    np.testing.assert_allclose(out[:-12], p[:-12], atol=2e-3)   # the body lowers smoothly

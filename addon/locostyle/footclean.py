@@ -267,5 +267,59 @@ def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[
                  "planted_fraction": float(planted.mean()) if planted.size else 0.0}
 
 
-__all__ = ["clean_feet", "flatten_toes", "heel_lift_frame", "pin_targets", "planted_mask",
+def rest_feet(positions: np.ndarray, frames: int, bone_lengths: Optional[np.ndarray] = None,
+              max_drop: Optional[float] = None) -> np.ndarray:
+    """Both feet flat on the ground at the end of a walk that comes to rest (``arrive=
+    "stand"``): over the last `frames` frames (smoothstep in), each foot whose heel is
+    still up (the trailing foot stops on its toes at the last touchdown) turns about its
+    toe, the toe lowered to its floor height and the ankle to its own (the
+    ``FLOOR_PERCENTILE`` of each over the clip), the foot's length and direction on the
+    ground kept; the other foot holds where it stands. The legs are solved by the same
+    two-bone IK as ``clean_feet``, the body lowered (``drop_pelvis``, at most `max_drop`,
+    default ``PELVIS_DROP``) where a leg cannot otherwise reach. Returns new positions."""
+    out = np.array(positions, dtype=np.float32, copy=True)
+    F = out.shape[0]
+    frames = int(min(frames, F - 1))
+    if frames < 2:
+        return out
+    f0 = F - frames
+    ramp = np.array([smoothstep((f - f0 + 1) / frames) for f in range(f0, F)])
+    pins, toes = {}, {}
+    for side in ("L", "R"):
+        hip, knee, ankle, toe = pose.LEGS[side]
+        floor_a = float(np.percentile(out[:, ankle, 1], FLOOR_PERCENTILE))
+        floor_t = float(np.percentile(out[:, toe, 1], FLOOR_PERCENTILE))
+        targets = out[:, ankle].astype(np.float64).copy()
+        weights = np.zeros(F)
+        weights[f0:] = 1.0
+        toe_y = out[:, toe, 1].astype(np.float64).copy()
+        if out[-1, ankle, 1] - floor_a > HEEL_LIFT or out[-1, toe, 1] - floor_t > GROUND_TOLERANCE:
+            for j, f in enumerate(range(f0, F)):
+                a = out[f, ankle].astype(np.float64)
+                t = out[f, toe].astype(np.float64).copy()
+                t[1] = min(t[1], floor_t + GROUND_TOLERANCE)
+                v = a - t
+                length, flat = float(np.linalg.norm(v)), math.hypot(v[0], v[2])
+                dy = floor_a - t[1]
+                if length < 1e-6 or flat < 1e-6 or abs(dy) >= length:
+                    continue
+                k = math.sqrt(length * length - dy * dy) / flat
+                want = t + np.array([v[0] * k, dy, v[2] * k])
+                targets[f] = ramp[j] * want + (1.0 - ramp[j]) * a
+                toe_y[f] = ramp[j] * t[1] + (1.0 - ramp[j]) * out[f, toe, 1]
+        up = float(bone_lengths[knee - 1]) if bone_lengths is not None else 0.0
+        low = float(bone_lengths[ankle - 1]) if bone_lengths is not None else 0.0
+        pins[side] = (targets.astype(np.float32), weights.astype(np.float32), up, low)
+        toes[side] = toe_y
+    out = drop_pelvis(out, pins, max_drop)
+    for side in ("L", "R"):
+        hip, knee, ankle, toe = pose.LEGS[side]
+        targets, weights, up, low = pins[side]
+        out = pose.leg_ik(out, side, targets, weights, up, low)
+        for f in range(f0, F):
+            toe_to_height(out, f, ankle, toe, float(toes[side][f]))
+    return out
+
+
+__all__ = ["clean_feet", "rest_feet", "flatten_toes", "heel_lift_frame", "pin_targets", "planted_mask",
            "stance_mask", "toe_to_height"]

@@ -48,7 +48,7 @@ import numpy as np
 
 from . import features
 from . import skeleton as sk
-from .footclean import clean_feet, smoothstep
+from .footclean import clean_feet, rest_feet, smoothstep
 from .library import NEUTRAL, Library
 from .pathfollow import follow_path, root_track, travel_distance
 from .stitching import DEFAULT_BLEND, integrate_root, settle, stitch
@@ -836,6 +836,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     if arrive == "stand":
         n0 = feats.shape[0]
         feats = settle(feats, ft)
+        settle_frames = 2 * (feats.shape[0] - n0)   # the slowed-down tail
         spans = list(spans[:-1]) + [(spans[-1][0], spans[-1][1] + feats.shape[0] - n0)]
     positions = features.features_to_positions(feats, ft, start_position=tuple(start_pos),
                                                start_heading=float(start_heading))
@@ -851,6 +852,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     if clean and positions.shape[0] > 3:
         positions, stats = clean_feet(positions, ft, bone_lengths=bones, primitives=prims)
         before, after = stats["sliding_before"], stats["sliding_after"]
+        if arrive == "stand":
+            positions = rest_feet(positions, settle_frames, bones)
         if ground is not None:
             from .terrain import place_on_ground
             positions = place_on_ground(positions, ft, ground, bones, prims)
