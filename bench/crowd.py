@@ -68,7 +68,7 @@ def corridor(n_per_side: int = 25, width: float = 6.0, length: float = 20.0, see
             z1 = length + 0.5 + (rows - 1 - row) * 0.9   # ... and the same formation at the far end
             a = (x, z0) if side == 0 else (x, length - z0)
             b = (x, z1) if side == 0 else (x, length - z1)
-            out.append(ag.Agent(route=np.array([a, b])))
+            out.append(ag.Agent(route=np.array([a, b]), group=side))
     return out
 
 
@@ -88,7 +88,7 @@ def crossing(n_per_stream: int = 10, length: float = 16.0, seed: int = 0):
             row = i // 2
             a = -fwd * (half + row * 1.0) + side * lane
             b = fwd * (half + (rows - 1 - row) * 1.0) + side * lane   # the formation kept
-            out.append(ag.Agent(route=np.array([a, b])))
+            out.append(ag.Agent(route=np.array([a, b]), group=d))
     return out
 
 
@@ -119,12 +119,18 @@ def judge(lib, agents, motions, plans) -> dict:
     """The closest approach, arrivals and timing of synthesised motions."""
     trip = [(g.positions, g.frame_time, a.delay) for a, g in zip(agents, motions)]
     closest, per_frame = ag.closest_approach(trip)
-    stop = np.array([np.linalg.norm(g.positions[-1, 0, [0, 2]] - a.route[-1])
-                     for a, g in zip(agents, motions)])
-    free = np.array([synthesis.Polyline(a.route).length / p.speed for a, p in zip(agents, plans)])
+    routes = [a.route if p.route is None else p.route for a, p in zip(agents, plans)]
+    stop = np.array([np.linalg.norm(g.positions[-1, 0, [0, 2]] - r[-1])
+                     for r, g in zip(routes, motions)])
+    free = np.array([synthesis.Polyline(r).length / p.speed for r, p in zip(routes, plans)])
     took = np.array([g.n_frames * g.frame_time for g in motions])
     end_speed = np.array([end_speed_m_s(g.positions, g.frame_time) for g in motions])
-    return {"end_speed_max_m_s": float(end_speed.max()),"agents": len(agents), "closest_m": closest,
+    near = []     # when the hips first come within 2 m of the goal (s from the agent's start)
+    for r, g in zip(routes, motions):
+        d = np.linalg.norm(g.positions[:, 0, [0, 2]] - r[-1], axis=1)
+        near.append(np.argmax(d < 2.0) * g.frame_time if (d < 2.0).any() else np.inf)
+    return {"end_speed_max_m_s": float(end_speed.max()),
+            "within_2_m_time_ratio_max": float((np.array(near) / free).max()),"agents": len(agents), "closest_m": closest,
             "share_of_frames_closer_than_0.45_m": float((per_frame < 0.45).mean()), "stop_from_goal_max_m": float(stop.max()),
             "stop_from_goal_mean_m": float(stop.mean()), "time_ratio_max": float((took / free).max()),
             "time_ratio_mean": float((took / free).mean())}
@@ -137,6 +143,9 @@ def main(argv=None) -> int:
     ap.add_argument("--style", default="neutral")
     ap.add_argument("--agents", type=int, default=1000)
     ap.add_argument("--no-avoid", action="store_true")
+    ap.add_argument("--own-goals", action="store_true",
+                    help="every agent keeps its own goal (no groups sharing their goals)")
+    ap.add_argument("--seed", type=int, default=0, help="the scene's seed (corridor, crossing)")
     ap.add_argument("--out", default=None, help="write the walks as BVH here")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
@@ -160,11 +169,13 @@ def main(argv=None) -> int:
         res.update(mean_m=float(r[:, 0].mean()), max_m=float(r[:, 1].max()), stop_max_m=float(r[:, 2].max()),
                    end_speed_max_m_s=float(r[:, 3].max()))
     else:
-        make = {"corridor": corridor, "crossing": crossing,
+        make = {"corridor": lambda: corridor(seed=args.seed), "crossing": lambda: crossing(seed=args.seed),
                 "scale": lambda: scale_scene(args.agents)}[args.scenario]
         agents = make()
         for a in agents:
             a.style = args.style
+            if args.own_goals:
+                a.group = None
         t0 = time.perf_counter()
         plans = ag.plan_crowd(agents, lib, avoid=not args.no_avoid)
         t1 = time.perf_counter()

@@ -137,3 +137,23 @@ def test_a_walk_longer_than_its_plan_finishes_at_its_own_pace():
     # while the plan runs the walk keeps to it
     k = int(round(2.0 / ft))
     assert abs(out.positions[k, 0, 2] - 2.0) < 0.05
+
+
+def test_a_group_trades_goals_instead_of_queueing_behind_standing_members():
+    """A row of five abreast and one behind the middle of it, whose goal lies beyond
+    theirs. On their own goals the one behind ends up stuck behind the row once it stands
+    (ORCA plans no way round); as a group they trade goals and all arrive in good time,
+    each plan naming the route it walked."""
+    xs = (np.arange(5) - 2) * 0.75
+    row = [ag.Agent(route=np.array([[x, 1.0], [x, 9.0]]), speed=1.2) for x in xs]
+    behind = ag.Agent(route=np.array([[0.0, 0.0], [0.0, 10.0]]), speed=1.2)
+    crowd = row + [behind]
+    alone = ag.plan_crowd(crowd, max_time=25.0)
+    assert np.linalg.norm(alone[-1].positions[-1] - behind.route[-1]) > 0.5
+    for a in crowd:
+        a.group = 7
+    plans = ag.plan_crowd(crowd, max_time=25.0)
+    for p in plans:
+        assert p.arrival is not None and p.arrival < 1.4 * 10.0 / 1.2
+        assert np.linalg.norm(p.positions[-1] - p.route[-1]) < 0.3
+    assert plans[-1].route[-1][1] == pytest.approx(9.0)        # it took a place in the row

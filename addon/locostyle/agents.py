@@ -45,6 +45,19 @@ ARRIVE_RADIUS = 0.2
 SETTLE_TIME = 2.0
 SETTLE_MOVE = 0.15
 SETTLE_RADIUS = 1.5
+#: every GOAL_SWAP_TIME seconds the agents of a group (``Agent.group``) still walking trade
+#: routes pairwise wherever that lowers the sum of their squared distances to their goals
+#: (assignments that minimise it do not cross): in the 4 x 10 crossing, streams whose order
+#: got shuffled in the middle otherwise jam in front of their own standing members
+GOAL_SWAP_TIME = 1.0
+#: right of way for who has waited: an agent behind its free-walking schedule by t seconds
+#: takes the share exp(-t / RIGHT_OF_WAY) (at least MIN_RESPONSIBILITY) of the avoidance
+#: (ORCA's responsibility), the others the rest, so nobody waits without end while others
+#: pass (0: the classic half and half). Measured on the plans of the corridor and the
+#: crossing over 4 seeds (bench/RESULTS.md, crowd): the corridor's worst time 1.41 / 1.15 /
+#: never / 1.19 -> 1.37 / 1.13 / 1.19 / 1.17 x free walking time
+RIGHT_OF_WAY = 4.0
+MIN_RESPONSIBILITY = 0.1
 
 
 @dataclass
@@ -53,13 +66,18 @@ class Agent:
 
     route: (N >= 2, 2) ground points (x, z) in metres, its last point the goal; style: a
     style of the library; speed: preferred walking speed (m/s; None: the style's natural
-    speed, ``synthesis.speed_range``); delay: seconds before it sets off."""
+    speed, ``synthesis.speed_range``); delay: seconds before it sets off; group: agents
+    of one group (the lanes of one route, say) share their routes' goals as places to
+    fill: while planning, who walks which of the group's routes is swapped wherever that
+    brings the agents nearer their goals (``plan_crowd``), so that nobody ends up behind a
+    group-mate who already stands on its way (None: the agent keeps its own route)."""
     route: np.ndarray
     style: str = NEUTRAL
     speed: Optional[float] = None
     radius: float = AGENT_RADIUS
     delay: float = 0.0
     style_changes: Sequence[Tuple[float, str]] = ()   # (metres along, style) marks
+    group: Optional[int] = None
 
     def __post_init__(self):
         self.route = synthesis.path_polyline(self.route)
@@ -78,6 +96,7 @@ class Plan:
     positions: np.ndarray
     arrival: Optional[float] = None      # seconds, None if it did not arrive in time
     speed: float = 0.0                   # its preferred speed (m/s)
+    route: Optional[np.ndarray] = None   # the route it walked (its group's, see Agent.group)
 
     def progress(self) -> np.ndarray:
         """Metres travelled along the track at each time (T,)."""
@@ -127,10 +146,13 @@ class _Route:
 def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid: bool = True,
                dt: float = PLAN_DT, max_time: Optional[float] = None, action: str = "walk",
                time_horizon: float = TIME_HORIZON, neighbor_dist: float = NEIGHBOR_DIST,
-               max_neighbors: int = MAX_NEIGHBORS) -> List[Plan]:
+               max_neighbors: int = MAX_NEIGHBORS,
+               right_of_way: float = RIGHT_OF_WAY) -> List[Plan]:
     """Plan every agent's ground track together (see the module doc). Without `avoid`
     each agent simply follows its route. max_time: seconds to plan at most (default: long
-    enough for the slowest agent to walk its route three times)."""
+    enough for the slowest agent to walk its route three times); right_of_way: seconds
+    (``RIGHT_OF_WAY``; 0: off) of lateness over which an agent's share of the avoidance
+    falls, so that those who waited go first."""
     from . import avoidance
 
     if not agents:
@@ -148,12 +170,20 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
     arrived = np.full(n, np.nan)
     track = [pos.copy()]
     settle_steps = int(round(SETTLE_TIME / dt))
+    route_of = np.arange(n)                 # which route each agent walks (groups trade)
+    lengths = np.array([r.length for r in routes])
+    left_of = lengths.copy()
+    groups = _groups(agents)
+    swap_steps = max(1, int(round(GOAL_SWAP_TIME / dt)))
     for k in range(steps):
         t = k * dt
         pref = np.zeros((n, 2))
         moving = (t >= delay) & np.isnan(arrived)
+        if groups and k % swap_steps == 0:
+            _trade_routes(groups, moving, pos, routes, route_of)
         for i in np.flatnonzero(moving):
-            target, left = routes[i].aim(pos[i], PLAN_LOOKAHEAD)
+            target, left = routes[route_of[i]].aim(pos[i], PLAN_LOOKAHEAD)
+            left_of[i] = left
             stalled = (k >= settle_steps and left <= SETTLE_RADIUS and
                        np.linalg.norm(pos[i] - track[k - settle_steps][i]) < SETTLE_MOVE)
             if left <= ARRIVE_RADIUS or stalled:
@@ -167,7 +197,13 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
         moving = (t >= delay) & np.isnan(arrived)
         max_speed = np.where(moving, 1.15 * speeds, 0.0).astype(np.float32)
         if avoid and n > 1:
+            resp = None
+            if right_of_way > 0:
+                late = np.maximum(t - delay, 0.0) - (lengths[route_of] - left_of) / speeds
+                resp = np.clip(np.exp(-np.maximum(late, 0.0) / right_of_way),
+                               MIN_RESPONSIBILITY, 1.0).astype(np.float32)
             vel = avoidance.orca_velocities(pos, vel, pref, radius, max_speed,
+                                            responsibility=resp,
                                             time_horizon=time_horizon,
                                             neighbor_dist=neighbor_dist,
                                             max_neighbors=max_neighbors, dt=dt)
@@ -182,8 +218,43 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
     track = np.stack(track, axis=1)                          # (n, T, 2)
     times = np.arange(track.shape[1]) * dt
     return [Plan(times=times, positions=track[i], speed=float(speeds[i]),
-                 arrival=None if np.isnan(arrived[i]) else float(arrived[i]))
+                 arrival=None if np.isnan(arrived[i]) else float(arrived[i]),
+                 route=np.asarray(agents[route_of[i]].route, dtype=np.float64))
             for i in range(n)]
+
+
+def _groups(agents: Sequence[Agent]) -> List[np.ndarray]:
+    """Indices of the agents of each group with more than one member."""
+    by: dict = {}
+    for i, a in enumerate(agents):
+        if a.group is not None:
+            by.setdefault(a.group, []).append(i)
+    return [np.array(v) for v in by.values() if len(v) > 1]
+
+
+def _trade_routes(groups: List[np.ndarray], moving: np.ndarray, pos: np.ndarray,
+                  routes: List["_Route"], route_of: np.ndarray, passes: int = 4) -> None:
+    """Within each group, walking agents swap routes pairwise while a swap lowers the
+    sum of squared distances to their routes' goals (in place on ``route_of``)."""
+    for members in groups:
+        m = members[moving[members]]
+        if len(m) < 2:
+            continue
+        goals = np.array([routes[r].goal for r in route_of[m]])
+        d2 = ((pos[m][:, None, :] - goals[None, :, :]) ** 2).sum(axis=2)  # agent x goal
+        assign = np.arange(len(m))          # agent a walks to goals[assign[a]]
+        for _ in range(passes):
+            swapped = False
+            for a in range(len(m)):
+                for b in range(a + 1, len(m)):
+                    now = d2[a, assign[a]] + d2[b, assign[b]]
+                    then = d2[a, assign[b]] + d2[b, assign[a]]
+                    if then < now - 1e-6:
+                        assign[a], assign[b] = assign[b], assign[a]
+                        swapped = True
+            if not swapped:
+                break
+        route_of[m] = route_of[m][assign]
 
 
 #: a plan's track is smoothed over this long (s, sigma) before it is walked (the jostling

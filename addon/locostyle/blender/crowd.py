@@ -401,15 +401,17 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
     curve = bpy.data.objects.get(settings.curve) if settings.curve else None
     # along a curve, a source that can follow a path walks each character along its lane
     paths = None
+    path_groups: list[int] = []
     count = settings.count
     if settings.routes:
         # several routes: `count` characters walk each (on its lanes), all planned together
         if not takes_path(source):
             raise ValueError("routes need a motion source that can follow a path (a library)")
         paths, ground_z = [], None
-        for route in settings.routes:
+        for r_index, route in enumerate(settings.routes):
             part, z = lane_paths(settings.count, settings.spacing, route_points(route),
                                  settings.lanes, f"route {route!r}")
+            path_groups += [r_index] * len(part)   # one route's lanes share its goals
             paths += part
             ground_z = z if ground_z is None else ground_z
         count = len(paths)
@@ -418,6 +420,7 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
         if curve is None or curve.type != 'CURVE':
             raise ValueError("layout 'CURVE' needs a curve object (select one or pass curve=...)")
         paths, ground_z = curve_paths(settings.count, settings.spacing, curve, settings.lanes)
+        path_groups = [0] * len(paths)
         places = [((0.0, 0.0, ground_z), 0.0)] * settings.count
     else:
         places = layout(settings.layout, settings.count, settings.spacing, settings.seed, settings.area, curve)
@@ -430,7 +433,7 @@ def build_crowd(skeleton, source: MotionSource, settings: CrowdSettings, collect
         speeds = list(np.random.default_rng(settings.seed + 104729).uniform(lo, hi, count))
     planned = None
     if paths is not None and settings.avoid:
-        planned = plan_along_paths(source, paths, styles, speeds, settings)
+        planned, paths = plan_along_paths(source, paths, styles, speeds, settings, path_groups)
     rng = np.random.default_rng(settings.seed + 7919)
     steps = settings.steps
     characters, frame_time, last = [], None, settings.frame_start
@@ -614,22 +617,28 @@ def select_only(objects: Sequence[bpy.types.Object], view_layer=None) -> None:
         view_layer.objects.active = objects[0]
 
 
-def plan_along_paths(source: MotionSource, paths, styles, speeds, settings: CrowdSettings):
+def plan_along_paths(source: MotionSource, paths, styles, speeds, settings: CrowdSettings,
+                     groups: Sequence[int] = ()):
     """Every character's walk along its lane, planned together so that none walks through
     another (``locostyle.agents``: ORCA in C, then each walk synthesised along its planned
-    track and retimed to it). Needs a library source. Returns [(positions, frame_time)]."""
+    track and retimed to it); characters of one group (``groups[i]``: the lanes of one
+    route) trade lanes where that keeps them out of each other's way (``Agent.group``).
+    Needs a library source. Returns ([(positions, frame_time)], the lane each walked)."""
     from .. import agents as ag
 
     lib = getattr(source, "library", None)
     if lib is None:
         raise ValueError("avoidance needs a library (motion_source cannot be planned)")
+    groups = list(groups) if len(groups) == len(paths) else [None] * len(paths)
     crowd = [ag.Agent(route=np.asarray(p, dtype=np.float64), style=st, speed=sp,
-                      radius=float(settings.radius), style_changes=list(settings.style_changes))
-             for p, st, sp in zip(paths, styles, speeds)]
+                      radius=float(settings.radius), style_changes=list(settings.style_changes),
+                      group=g)
+             for p, st, sp, g in zip(paths, styles, speeds, groups)]
     plans = ag.plan_crowd(crowd, lib, action=source.action)
     motions = ag.synthesise_crowd(lib, crowd, plans, seed=settings.seed, action=source.action,
                                   ground=source.ground)
-    return [(np.asarray(g.positions, dtype=np.float32), float(g.frame_time)) for g in motions]
+    return ([(np.asarray(g.positions, dtype=np.float32), float(g.frame_time)) for g in motions],
+            [p.route if p.route is not None else a.route for a, p in zip(crowd, plans)])
 
 
 def bake_characters(characters: Sequence[rig.Character], frame_start: int, frame_end: int,
