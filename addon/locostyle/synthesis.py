@@ -308,6 +308,13 @@ def consistent_velocities(clips: np.ndarray, durations: np.ndarray, primitive: s
 #: from turning capture otherwise add up to a random meander)
 STRAIGHT_CANDIDATES = 16
 STEER_STRAIGHT = True
+#: ... steered onto that line aiming this far (m) ahead: far enough not to answer the
+#: hips' sway of every step with a turn (at 0.7 m, as along an artist's path, straight walks
+#: turned twice as fast as real ones at the step frequency; 3 m: the root's mean |turning
+#: rate| 0.158 -> 0.104 rad/s (real 0.07-0.09), FD to the target neutral 29 -> 29, active
+#: 82 -> 76, masculine 130 -> 107, exhausted 165 -> 163, youthful_003 166 -> 168, feminine
+#: 89 -> 93: docs/quality.md)
+STRAIGHT_LOOKAHEAD = 3.0
 #: ... and the step's own turning (radians) counts this much in that choice
 STRAIGHT_TURN_WEIGHT = 2.0
 
@@ -832,7 +839,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     elif poly is None and STEER_STRAIGHT and feats.shape[0] > 2:
         ahead = np.array([math.sin(start_heading), math.cos(start_heading)])
         line = Polyline(np.stack([start_pos, start_pos + ahead * (travel_distance(feats, ft) + 5.0)]))
-        feats, start_heading = follow_path(feats, ft, line, float(start_heading))
+        feats, start_heading = follow_path(feats, ft, line, float(start_heading),
+                                           STRAIGHT_LOOKAHEAD)
     if arrive == "stand":
         n0 = feats.shape[0]
         feats = settle(feats, ft)
