@@ -28,6 +28,9 @@ from .features import TURN_VELOCITY, VELOCITY_X, VELOCITY_Z, gaussian_smooth_num
 TRAVEL_SIGMA = 0.5
 #: a walker aims at the path this far (metres) beyond its nearest point on it
 LOOKAHEAD = 0.7
+#: ... from where its hips would be without their sway (their track smoothed over
+#: TRAVEL_SIGMA), not from the swaying hips themselves
+SWAY_FREE_AIM = True
 #: the heading offset follows the aim with this time constant (seconds) ...
 AIM_LAG = 0.25
 #: ... turning at most this fast on top of the walk's own turning (rad/s)
@@ -92,7 +95,11 @@ def follow_path(features: np.ndarray, frame_time: float, poly, start_heading: fl
         return f, float(start_heading)
     dense = DensePath(poly, rounding=CORNER_ROUNDING)
     # the walk as generated: its own heading, and its direction of travel relative to it
-    _, h_nat, vel = root_track(f, frame_time, (0.0, 0.0), 0.0)
+    pos_nat, h_nat, vel = root_track(f, frame_time, (0.0, 0.0), 0.0)
+    # the hips' sway about their smoothed track: the aim is taken from the smoothed track,
+    # so the walker does not answer every step's sway with a turn
+    sway = (pos_nat - gaussian_smooth_numpy(pos_nat, TRAVEL_SIGMA / frame_time)).tolist() \
+        if SWAY_FREE_AIM else [[0.0, 0.0]] * n
     travel, _ = _progress(vel, frame_time)
     crab = travel - gaussian_smooth_numpy(h_nat, TRAVEL_SIGMA / frame_time)
     h_smooth = gaussian_smooth_numpy(h_nat, TRAVEL_SIGMA / frame_time)
@@ -122,7 +129,11 @@ def follow_path(features: np.ndarray, frame_time: float, poly, start_heading: fl
         if idx == last:                  # past the end: on along the end's tangent line
             at = dense.length + max(0.0, (x - dense.px[last]) * ex + (z - dense.pz[last]) * ez)
         ax, az = dense.point(at + look)
-        want = math.atan2(ax - x, az - z) - aim_off[t + 1]
+        r = h0 + delta[t]
+        cr, sr = math.cos(r), math.sin(r)
+        sx, sz = sway[t + 1]
+        qx, qz = x - (sx * cr + sz * sr), z - (-sx * sr + sz * cr)
+        want = math.atan2(ax - qx, az - qz) - aim_off[t + 1]
         err = _wrap(want - delta[t])
         delta[t + 1] = delta[t] + min(max(alpha * err, -max_step), max_step)
     delta = np.asarray(delta)
