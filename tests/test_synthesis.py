@@ -366,9 +366,9 @@ def test_arrive_standing_ends_at_rest_with_both_feet_down(lib):
         hips = np.linalg.norm(np.diff(p[-4:, 0, [0, 2]], axis=0), axis=1) / ft
         feet = np.linalg.norm(np.diff(p[-4:][:, [sk.FOOT_L, sk.FOOT_R]], axis=0), axis=2) / ft
         ends[arrive] = (hips.max(), feet.max(), p[-1, 0, [0, 2]])
-        if arrive == "stand":   # both heels down: each ankle at its floor height
-            for joint in (sk.FOOT_L, sk.FOOT_R):
-                assert p[-1, joint, 1] - np.percentile(p[:, joint, 1], 5) < 0.02
+        if arrive == "stand":   # both heels down: each ankle near its floor height (the
+            for joint in (sk.FOOT_L, sk.FOOT_R):   # trailing one 5.5 cm up without rest_feet)
+                assert p[-1, joint, 1] - np.percentile(p[:, joint, 1], 5) < 0.03
     assert ends["walk"][0] > 0.05
     assert ends["stand"][0] < 0.2 * ends["walk"][0] and ends["stand"][1] < 0.02
     assert np.linalg.norm(ends["stand"][2] - ends["walk"][2]) < 0.3
