@@ -184,6 +184,79 @@ def test_after_generate_the_new_armatures_are_selected_and_helpers_hidden():
     assert not crowd.helpers_visible() and not any(h.visible_get() for h in helpers)
 
 
+def _own_armature(name: str, collection) -> bpy.types.Object:
+    """An artist's armature with the canonical bone names in a T-pose (the sample walk's
+    bone lengths), in ``collection``."""
+    from locostyle import pose
+    from locostyle import skeleton as sk
+    from locostyle.blender import armature as arm
+
+    positions, _ = blutil.sample_positions(0)
+    names, parents = list(sk.CANONICAL_JOINTS), list(sk.CANONICAL_PARENTS)
+    heads = arm.to_z_up(arm.rest_heads(parents, pose.rest_offsets(positions)))
+    heads[:, 2] -= heads[:, 2].min()
+    data = bpy.data.armatures.new(name)
+    obj = bpy.data.objects.new(name, data)
+    collection.objects.link(obj)
+    kids = arm.children_of(parents)
+    with arm.edit_mode(obj):
+        bones = {}
+        for j, joint in enumerate(names):
+            eb = data.edit_bones.new(joint)
+            eb.head = heads[j]
+            child = kids[j][0] if kids[j] else None
+            eb.tail = heads[child] if child is not None else heads[j] + (heads[j] - heads[parents[j]]) * 0.5
+            bones[joint] = eb
+        for j, joint in enumerate(names):
+            if parents[j] >= 0:
+                bones[joint].parent = bones[names[parents[j]]]
+    return obj
+
+
+def test_own_armature_helpers_are_hidden_and_the_armature_is_the_selection():
+    """Apply to Armature keeping its helpers (Remove helpers off, the default): the IK
+    target, pole and root empties go to the hidden, unselectable helpers collection of
+    the armature's collection, as Generate's do; the armature is the selection."""
+    blutil.enable_addon()
+    path = _library()
+    s = bpy.context.scene.locostyle
+    s.library_path = str(path)
+    cube = bpy.data.objects.new("Cube", bpy.data.meshes.new("Cube"))
+    bpy.context.scene.collection.objects.link(cube)
+    cube.select_set(True)
+    bpy.context.view_layer.objects.active = cube
+    home = bpy.data.collections.new("Characters")
+    bpy.context.scene.collection.children.link(home)
+    target = _own_armature("Hero", home)
+    s.target, s.steps, s.remove_drivers = target, 4, False
+    assert bpy.ops.locostyle.apply_to_armature() == {'FINISHED'}
+    view_layer = bpy.context.view_layer
+    assert [o.name for o in bpy.context.selected_objects] == ["Hero"] and view_layer.objects.active == target
+    root = bpy.data.objects["Hero_LS_targets"]
+    helpers = [root, *root.children]
+    assert len(helpers) == 1 + 21 + 4, [h.name for h in helpers]
+    coll = crowd.helpers_collection(home, create=False)
+    assert coll is not None and coll.hide_select and coll in crowd.all_helper_collections()
+    assert all(list(h.users_collection) == [coll] for h in helpers)
+    # hidden in the viewport: the Dope Sheet and Graph Editor (which skip hidden objects
+    # unless "Show Hidden" is on) list none of them; no relationship lines are drawn
+    assert not any(h.visible_get() for h in helpers) and not any(h.select_get() for h in helpers)
+    assert target.visible_get() and target.animation_data.action is not None
+    # the constraints still point at the (hidden) empties
+    assert any(c.name.startswith("LS ") for pb in target.pose.bones for c in pb.constraints)
+    assert bpy.ops.locostyle.helpers_toggle() == {'FINISHED'}
+    assert all(h.visible_get() for h in helpers) and not coll.hide_select
+    assert bpy.ops.locostyle.helpers_toggle() == {'FINISHED'}
+    assert not any(h.visible_get() for h in helpers)
+    # with Remove helpers nothing is left to hide: no empty helpers collection appears
+    other = _own_armature("Sidekick", home)
+    s.target, s.remove_drivers = other, True
+    assert bpy.ops.locostyle.apply_to_armature() == {'FINISHED'}
+    assert [o.name for o in bpy.context.selected_objects] == ["Sidekick"]
+    assert "Sidekick_LS_targets" not in bpy.data.objects
+    assert len(crowd.all_helper_collections()) == 1
+
+
 def test_key_reduction_from_the_panel_settings():
     blutil.enable_addon()
     path = _library()

@@ -588,7 +588,20 @@ def apply_to_armature(target, bone_map: dict, positions, joint_names, frame_star
             root = bpy.data.objects.get(character.root)
             if root is not None:
                 bpy.data.objects.remove(root, do_unlink=True)
+    tidy_own_armature(character, target)
     return character
+
+
+def tidy_own_armature(character: rig.Character, target) -> None:
+    """The helpers left by driving ``target`` (its root, joint and pole empties) move to
+    the hidden, unselectable helpers collection of the armature's own collection, as
+    Generate's do (*Show Helpers* shows them); ``target`` is the selection and active."""
+    left = [n for n in [character.root, *character.targets] if n in bpy.data.objects]
+    if left:
+        home = target.users_collection[0] if target.users_collection else bpy.context.scene.collection
+        crowd.tidy_up([character], home)
+    else:
+        crowd.select_only([target], bpy.context.view_layer)
 
 
 class LOCOSTYLE_OT_apply_to_armature(bpy.types.Operator):
@@ -617,7 +630,6 @@ class LOCOSTYLE_OT_apply_to_armature(bpy.types.Operator):
         apply_to_armature(s.target, mapping, crowd.face_forward(positions), lib.skeleton.joint_names,
                           context.scene.frame_start, bake=True, remove_drivers=s.remove_drivers,
                           key_tolerance=s.key_tolerance_m())
-        crowd.select_only([s.target], context.view_layer)
         self.report({'INFO'}, f"Applied '{s.style}' to {s.target.name}")
         return {'FINISHED'}
 
