@@ -30,8 +30,8 @@ PANEL_GROUPS = ("library", "train", "generate", "armature", "bake_export")
 
 
 def _libraries(folder: Path) -> tuple[Path, Path]:
-    """A tiny library with styles neutral and proud, and a 160 MB one (the same models
-    plus a large tensor, so that reading it takes seconds)."""
+    """A tiny library with styles neutral and proud, and a 320 MB one (the same models
+    plus a large tensor, so that reading it takes a second or more)."""
     sys.path.insert(0, str(ROOT / "addon"))
     from locostyle import store, training
 
@@ -42,7 +42,7 @@ def _libraries(folder: Path) -> tuple[Path, Path]:
                            style_filter="normal", settings=settings)
     training.add_style(small, "proud", sorted(samples.glob("*_walk_proud_*.bvh")), settings=settings)
     tensors, meta = store.load(small)
-    tensors["padding/large"] = np.ones(40_000_000, np.float32)
+    tensors["padding/large"] = np.ones(80_000_000, np.float32)
     large = folder / "large.lsl"
     store.save(large, tensors, meta)
     return small, large
@@ -100,25 +100,38 @@ def test_typing_a_path_and_enter_opens_the_library_in_the_background(ui):
     assert ui["styles_after_load"] == ["neutral", "proud"]
 
 
+def _pace_line(p: dict) -> str:
+    return (f"{p['seconds']} s, {p['redraws_per_s']} redraws/s, {p['ticks_per_s']} ticks/s, longest tick gap "
+            f"{p['max_tick_gap_s']} s, {p['viewport_frames']} viewport frames ({p['viewport_s']} s), "
+            f"add-on main thread {p['addon_main_s']} s")
+
+
 def test_the_interface_keeps_redrawing_while_a_large_library_opens(ui):
-    """The file is read in a worker thread with the GIL released and only the sidebar
-    is redrawn (10 times a second).  On this VM, though, memory the guest has not used
-    lately seems slow to get and Blender's main thread stalls while a worker touches it
-    (``memory_warmup``: a bare memset of fresh memory in a worker thread, no LocoStyle
-    code, stalls it as much), so the redraw rate is measured and printed; below 5 a
-    second the test fails when the opening stalls the main thread longer than that
-    baseline, or takes far longer than touching the file's size of fresh memory."""
-    load, warm = ui["load"], ui["memory_warmup"]
-    print(f"\nopening {load['size_mb']} MB: {load['seconds']} s, {load['redraws_per_s']} redraws/s, longest "
-          f"gap {load['max_redraw_gap_s']} s (first opening in the process: {ui['load_first']['redraws_per_s']} "
-          f"redraws/s); a bare memset of {warm['mb']} MB fresh memory: {warm['ticks_per_s']} ticks/s, longest gap "
-          f"{warm['max_tick_gap_s']} s")
-    if load["redraws_per_s"] >= 5:
-        return
-    bytes_per_s = warm["mb"] / max(warm["seconds"], 1e-9)
-    # the file's size in fresh memory (one buffer; the arrays are views of it), plus reading
-    assert load["seconds"] <= 3.0 * load["size_mb"] / bytes_per_s + 5.0, (load, warm)
-    assert load["max_tick_gap_s"] <= 2.0 * max(warm["max_tick_gap_s"] or 0.0, 0.5), (load, warm)
+    """The file is read in a worker thread (the C reader releases the GIL) and a timer
+    redraws only the sidebar, 10 times a second.  What slows the window is Blender's own
+    answer to the edit: typing into any add-on field tags the scene, and the viewport
+    renders its anti-aliasing samples again (8 by default, 0.2-0.9 s each with the
+    software renderer on this machine), whether a library opens or not.  So each
+    opening (with the viewport's default anti-aliasing, and with it off: one frame) is
+    judged against the same edit opening nothing, the sidebar tagged as often (the
+    baseline): the add-on's own main-thread work (polls, Library panel draws) is a small
+    part of the opening; no stall is longer than twice the baseline's (or half a
+    second); and with the anti-aliasing off the sidebar redraws at least 5 times a
+    second (or at the baseline's pace where even that is slower).  With the default
+    anti-aliasing the viewport's frames decide the rate, opening or not (their cost
+    doubles when the machine is busier): it is printed."""
+    lines = []
+    for key in ("aa_default", "aa_off"):
+        load, base = ui[key]["load"], ui[key]["baseline"]
+        lines.append(f"viewport_aa {ui[key]['viewport_aa']}: opening {load['size_mb']} MB: {_pace_line(load)}"
+                     f"\n    baseline (the same edit, nothing opens): {_pace_line(base)}")
+    print("\n" + "\n".join(lines))
+    for key in ("aa_default", "aa_off"):
+        load, base = ui[key]["load"], ui[key]["baseline"]
+        assert load["addon_main_s"] <= 0.1 * load["seconds"] + 0.02, (key, load)
+        assert load["max_tick_gap_s"] <= max(2.0 * base["max_tick_gap_s"], 0.5), (key, load, base)
+    load, base = ui["aa_off"]["load"], ui["aa_off"]["baseline"]
+    assert load["redraws_per_s"] >= min(5.0, 0.8 * base["redraws_per_s"]), (load, base)
 
 
 def test_selecting_a_list_row_is_the_style_generate_uses(ui):

@@ -9,7 +9,9 @@ Run by tests/test_ui_artist.py under a virtual X server::
 In ``bpy.app.timers`` callbacks of the live session: open the LocoStyle sidebar tab at
 its default width; click into the Library field, type the large library's path and
 press Enter (real key events), and count the sidebar's redraws (a draw handler) and the
-main thread's timer ticks while the worker reads it; click the second row of the style
+main thread's timer ticks while the worker reads it, against a baseline: the same edit
+with a path where no library is (nothing opens); the same again with the viewport's
+anti-aliasing off (see ``_judged_openings``); click the second row of the style
 list and Generate; look at what the Dope Sheet and the Graph Editor list (their own
 "select all channels" operator marks exactly the listed channels); take a screenshot
 of every panel (each shown alone at the top of the tab, sub-panels open) cropped to
@@ -45,6 +47,8 @@ PANEL_GROUPS = {
 RESULT = {"ok": False, "error": "", "blender": bpy.app.version_string, "background": bpy.app.background}
 TICKS: list = []
 REDRAWS: list = []     # perf_counter() of every sidebar (UI region) redraw
+VIEWPORT: list = []    # (start, seconds) of every 3D viewport (WINDOW region) draw
+ADDON_MAIN: list = []  # (start, seconds) of the add-on's main-thread work: load polls, Library panel draws
 DRAWN: set = set()     # panels drawn
 ONLY = {"panels": None}
 T0 = time.perf_counter()
@@ -84,7 +88,12 @@ def _draw_for(name: str, original):
     """The panel's own draw, noting that it drew."""
     def draw(self, context):
         DRAWN.add(name)
-        return original(self, context)
+        t = time.perf_counter()
+        try:
+            return original(self, context)
+        finally:
+            if name == "VIEW3D_PT_locostyle_library":
+                ADDON_MAIN.append((t, time.perf_counter() - t))
     return draw
 
 
@@ -225,36 +234,39 @@ def _listed_channels(area_type: str) -> dict:
     return {"listed": listed, "filters": filters}
 
 
-def _warm_memory(nbytes: int):
-    """Touch ``nbytes`` of fresh memory in a worker thread (ctypes memset: no GIL) and
-    free it; measure the main thread meanwhile (what fresh memory alone does here)."""
-    import ctypes
-    import mmap
-    import threading
-
-    def work():
-        m = mmap.mmap(-1, nbytes)
-        ctypes.memset(ctypes.addressof(ctypes.c_char.from_buffer(m)), 1, nbytes)
-        m.close()
-
-    thread = threading.Thread(target=work, name="warm-memory")
-    t0 = time.perf_counter()
-    thread.start()
-    while thread.is_alive():
+def _settle(quiet: float = 0.6, timeout: float = 15.0):
+    """Wait until the 3D viewport has not drawn for ``quiet`` seconds (after a property
+    edit Blender re-renders its anti-aliasing samples, one viewport frame each), so that
+    every measurement starts from a quiet window."""
+    deadline = time.perf_counter() + timeout
+    while time.perf_counter() < deadline:
+        last = VIEWPORT[-1][0] + VIEWPORT[-1][1] if VIEWPORT else 0.0
+        if time.perf_counter() - last >= quiet:
+            return
         yield
-    t1 = time.perf_counter()
+
+
+def _pace(t0: float, t1: float) -> dict:
+    """The main thread's pace in [t0, t1]: sidebar redraws, timer ticks, viewport frames
+    and the add-on's own main-thread time."""
     ticks = [t for t in TICKS if t0 <= t <= t1]
-    gaps = [b - a for a, b in zip(ticks, ticks[1:])]
-    return {"mb": round(nbytes / 1e6), "seconds": round(t1 - t0, 3),
-            "ticks_per_s": round(len(ticks) / max(t1 - t0, 1e-9), 1),
-            "max_tick_gap_s": round(max(gaps), 3) if gaps else None}
+    draws = [t for t in REDRAWS if t0 <= t <= t1]
+    frames = [d for t, d in VIEWPORT if t0 <= t <= t1]
+    bounded = [t0, *ticks, t1]       # a stall right after Enter or before the end counts too
+    gaps = [b - a for a, b in zip(bounded, bounded[1:])]
+    draw_gaps = [b - a for a, b in zip(draws, draws[1:])]
+    span = max(t1 - t0, 1e-9)
+    return {"seconds": round(t1 - t0, 3), "redraws": len(draws), "redraws_per_s": round(len(draws) / span, 1),
+            "max_redraw_gap_s": round(max(draw_gaps), 3) if draw_gaps else None,
+            "ticks_per_s": round(len(ticks) / span, 1), "max_tick_gap_s": round(max(gaps), 3) if gaps else None,
+            "viewport_frames": len(frames), "viewport_s": round(sum(frames), 3),
+            "addon_main_s": round(sum(d for t, d in ADDON_MAIN if t0 <= t <= t1), 4)}
 
 
-def _type_and_open(path: str):
-    """Click into the Library field, type ``path``, press Enter; measure the sidebar's
-    redraws and the main thread's ticks until the library is open."""
+def _type_path(path: str):
+    """Click into the Library field, select what it holds, type ``path`` (real key
+    events); returns the time Enter was pressed."""
     window, area, region = _view3d()
-    s = bpy.context.scene.locostyle
     u = _unit()
     top = region.y + region.height
     field_y = int(top - 1.2 * u - 4 - 0.5 * u - 6)   # header, margin, middle of the first row
@@ -263,14 +275,41 @@ def _type_and_open(path: str):
     window.event_simulate('A', 'RELEASE', ctrl=True)
     _type(window, path)
     yield from _sleep(0.1)
+    yield from _settle()
     t_enter = time.perf_counter()
     window.event_simulate('RET', 'PRESS')
     window.event_simulate('RET', 'RELEASE')
+    return t_enter
+
+
+def _type_missing(path: str, seconds: float):
+    """The baseline: the same edit of the Library field (a path where no library is, so
+    nothing opens) with the sidebar tagged for redrawing 10 times a second, as the
+    opening's timer does, for ``seconds`` after Enter; returns the time of Enter."""
+    s = bpy.context.scene.locostyle
+    t_enter = yield from _type_path(path)
+    _, _, region = _view3d()
+    last = 0.0
+    while time.perf_counter() < t_enter + seconds:
+        if time.perf_counter() - last >= 0.1:
+            region.tag_redraw()
+            last = time.perf_counter()
+        yield
+    assert s.library_path == path, f"the typed missing path did not reach the field ({s.library_path!r})"
+    assert not s.library_loading and s.library_message.startswith("no library file"), s.library_message
+    return t_enter
+
+
+def _type_and_open(path: str):
+    """Type ``path`` into the Library field and press Enter; measure the sidebar's
+    redraws and the main thread's ticks until the library is open."""
+    s = bpy.context.scene.locostyle
+    t_enter = yield from _type_path(path)
     yield from _wait(lambda: s.library_path == path, 3.0,
                      f"the typed path to reach the Library field (it holds {s.library_path!r})")
-    yield from _wait(lambda: s.library_loading or s.library_message.startswith("opened"), 2.0,
+    yield from _wait(lambda: s.library_loading or s.library_message.startswith("opened"), 5.0,
                      "the library to start opening")
-    messages, progress, shot = [], [], None
+    messages, progress = [], []
     while s.library_loading:
         messages.append(s.library_message)
         progress.append(round(s.library_progress, 3))
@@ -280,19 +319,52 @@ def _type_and_open(path: str):
         if time.perf_counter() - t_enter > 60:
             raise AssertionError("the library did not open within 60 s")
     t_done = time.perf_counter()
-    ticks = [t for t in TICKS if t_enter <= t <= t_done]
-    draws = [t for t in REDRAWS if t_enter <= t <= t_done]
-    gaps = [b - a for a, b in zip(ticks, ticks[1:])]
-    draw_gaps = [b - a for a, b in zip(draws, draws[1:])]
     yield from _sleep(0.2)
-    return {"typed_path_set": s.library_path == path, "seconds": round(t_done - t_enter, 3),
-            "redraws": len(draws), "redraws_per_s": round(len(draws) / max(t_done - t_enter, 1e-9), 1),
-            "max_redraw_gap_s": round(max(draw_gaps), 3) if draw_gaps else None,
-            "ticks_per_s": round(len(ticks) / max(t_done - t_enter, 1e-9), 1),
-            "max_tick_gap_s": round(max(gaps), 3) if gaps else None,
-            "messages": list(dict.fromkeys(messages))[:3], "progress": progress[::10],
-            "size_mb": round(os.path.getsize(path) / 1e6, 1), "styles": [st.name for st in s.styles],
-            "message": s.library_message}
+    return dict(_pace(t_enter, t_done), t_enter=t_enter, typed_path_set=s.library_path == path,
+                messages=list(dict.fromkeys(messages))[:3], progress=progress[::10],
+                size_mb=round(os.path.getsize(path) / 1e6, 1), styles=[st.name for st in s.styles],
+                message=s.library_message)
+
+
+def _judged_openings(missing: str):
+    """The judged opening and its baseline, with Blender's default viewport anti-aliasing
+    and then with it off.  Typing into a field of an add-on's settings makes Blender tag
+    the scene for an update (``rna_property_update``: any property an add-on defines,
+    whatever its update callback does), and the viewport then renders its anti-aliasing
+    samples again, one frame each: 8 by default, each 0.2-0.9 s with the software
+    renderer under Xvfb on a busy 2-core machine.  That is Blender's cost of the edit,
+    not the opening's, so each opening is compared with the same edit opening nothing
+    (over the same time, the sidebar tagged as often), and with the anti-aliasing off
+    (one frame)."""
+    s = bpy.context.scene.locostyle
+    system = bpy.context.preferences.system
+    aa = getattr(system, "viewport_aa", None)
+    for key, mode in (("aa_default", aa), ("aa_off", 'OFF')):
+        if aa is None and key == "aa_off":
+            continue   # no such preference in this Blender: the pytest side reports it
+        if aa is not None:
+            system.viewport_aa = mode
+        yield from _sleep(0.5)
+        load = yield from _type_and_open(LARGE)
+        t_missing = yield from _type_missing(f"{missing}_{key}.lsl", load["seconds"])
+        base = _pace(t_missing, t_missing + load["seconds"])
+        RESULT[key] = {"viewport_aa": mode, "load": load, "baseline": base}
+        _log(f"{key}: opening {load} / baseline {base}")
+        crowd_forget()
+    if aa is not None:
+        system.viewport_aa = aa
+    RESULT["load"] = RESULT["aa_default"]["load"]
+    yield from _type_and_open(LARGE)     # open again for what follows
+
+
+def crowd_forget() -> None:
+    """Drop the cached libraries and free the large one before the next opening."""
+    import gc
+
+    from locostyle.blender import crowd
+
+    crowd.forget_libraries()
+    gc.collect()
 
 
 def _scenario():
@@ -319,20 +391,15 @@ def _scenario():
     RESULT["sidebar"] = {"width": region.width, "height": region.height, "ui_unit": _unit()}
     s = bpy.context.scene.locostyle
 
-    # ---- type the large library's path into the Library field and press Enter, twice.
-    # On this VM the first use of memory the guest has not used lately is slow (about
-    # 20-130 MB/s) and stalls Blender's main thread whoever touches it (a bare memset of
-    # fresh memory in a worker thread, GIL released, stalls it the same way: see
-    # _warm_memory), so the first opening is recorded, not judged; the judged one
-    # opens it again after the first was dropped (as when an artist switches libraries).
+    # ---- type the large library's path into the Library field and press Enter.  The
+    # first opening is recorded; the judged ones (_judged_openings) open it again after
+    # the first was dropped (as when an artist switches libraries), each against the
+    # same edit opening nothing.
     RESULT["load_first"] = yield from _type_and_open(LARGE)
     s.library_path = SMALL           # what Enter does, from Python; the small one opens at once
     yield from _wait(lambda: not s.library_loading and len(s.styles) == 2, 10.0, "the small library")
-    crowd.forget_libraries()         # only the small one stays in use: the large one is freed
-    import gc
-
-    gc.collect()
-    RESULT["load"] = yield from _type_and_open(LARGE)
+    crowd_forget()                   # only the small one stays in use: the large one is freed
+    yield from _judged_openings(str(Path(LARGE).with_name("not_there")))
     RESULT["styles_after_load"] = [st.name for st in s.styles]
     RESULT["library_message"] = s.library_message
     _log(f"loaded: {RESULT['load_first']} then {RESULT['load']}")
@@ -394,9 +461,6 @@ def _scenario():
     RESULT["helpers_hidden_again"] = sum(1 for o in helpers if o.visible_get())
     assert not library_load.busy()
 
-    # what fresh memory alone does to the main thread here (no LocoStyle code)
-    RESULT["memory_warmup"] = yield from _warm_memory(2 * os.path.getsize(LARGE))
-
     # ---- every panel at the default width
     RESULT["shots"] = {}
     for group in PANEL_GROUPS:
@@ -404,6 +468,22 @@ def _scenario():
         yield from _show(group)
         RESULT["shots"][group] = dict(_screenshot(group), drawn=sorted(DRAWN))
     ONLY["panels"] = None
+
+
+def _time_load_polls() -> None:
+    """Note the duration of every ``library_load`` poll (the timer it registers)."""
+    from locostyle.blender import library_load
+
+    poll = library_load._poll
+
+    def timed_poll():
+        t = time.perf_counter()
+        try:
+            return poll()
+        finally:
+            ADDON_MAIN.append((t, time.perf_counter() - t))
+
+    library_load._poll = timed_poll
 
 
 def main() -> None:
@@ -422,6 +502,17 @@ def main() -> None:
         REDRAWS.append(time.perf_counter())
 
     bpy.types.SpaceView3D.draw_handler_add(count_redraw, (), 'UI', 'POST_PIXEL')
+    frame = {"t": 0.0}
+
+    def viewport_start():
+        frame["t"] = time.perf_counter()
+
+    def viewport_end():
+        VIEWPORT.append((frame["t"], time.perf_counter() - frame["t"]))
+
+    bpy.types.SpaceView3D.draw_handler_add(viewport_start, (), 'WINDOW', 'PRE_VIEW')
+    bpy.types.SpaceView3D.draw_handler_add(viewport_end, (), 'WINDOW', 'POST_PIXEL')
+    _time_load_polls()
     scenario = _scenario()
 
     def tick():
