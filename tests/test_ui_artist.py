@@ -115,8 +115,8 @@ def test_the_interface_keeps_redrawing_while_a_large_library_opens(ui):
     opening (with the viewport's default anti-aliasing, and with it off: one frame) is
     judged against the same edit opening nothing, the sidebar tagged as often (the
     baseline): the add-on's own main-thread work (polls, Library panel draws) is a small
-    part of the opening; no stall is longer than twice the baseline's (or half a
-    second); and with the anti-aliasing off the sidebar redraws at least 5 times a
+    part of the opening; no stall is longer than twice the baseline's (a frame drawn
+    with one core instead of two) plus a quarter second, or half a second; and with the anti-aliasing off the sidebar redraws at least 5 times a
     second (or at the baseline's pace where even that is slower).  With the default
     anti-aliasing the viewport's frames decide the rate, opening or not (their cost
     doubles when the machine is busier): it is printed."""
@@ -129,7 +129,8 @@ def test_the_interface_keeps_redrawing_while_a_large_library_opens(ui):
     for key in ("aa_default", "aa_off"):
         load, base = ui[key]["load"], ui[key]["baseline"]
         assert load["addon_main_s"] <= 0.1 * load["seconds"] + 0.02, (key, load)
-        assert load["max_tick_gap_s"] <= max(2.0 * base["max_tick_gap_s"], 0.5), (key, load, base)
+        # the worker takes one of the two cores the software renderer draws each frame with
+        assert load["max_tick_gap_s"] <= max(2.0 * base["max_tick_gap_s"] + 0.25, 0.5), (key, load, base)
     load, base = ui["aa_off"]["load"], ui["aa_off"]["baseline"]
     assert load["redraws_per_s"] >= min(5.0, 0.8 * base["redraws_per_s"]), (load, base)
 

@@ -336,7 +336,6 @@ def _judged_openings(missing: str):
     not the opening's, so each opening is compared with the same edit opening nothing
     (over the same time, the sidebar tagged as often), and with the anti-aliasing off
     (one frame)."""
-    s = bpy.context.scene.locostyle
     system = bpy.context.preferences.system
     aa = getattr(system, "viewport_aa", None)
     for key, mode in (("aa_default", aa), ("aa_off", 'OFF')):
@@ -477,6 +476,7 @@ def _time_load_polls() -> None:
     poll = library_load._poll
 
     def timed_poll():
+        """The poll, timed."""
         t = time.perf_counter()
         try:
             return poll()
@@ -505,9 +505,11 @@ def main() -> None:
     frame = {"t": 0.0}
 
     def viewport_start():
+        """A viewport frame begins."""
         frame["t"] = time.perf_counter()
 
     def viewport_end():
+        """A viewport frame ends."""
         VIEWPORT.append((frame["t"], time.perf_counter() - frame["t"]))
 
     bpy.types.SpaceView3D.draw_handler_add(viewport_start, (), 'WINDOW', 'PRE_VIEW')
