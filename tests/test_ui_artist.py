@@ -109,7 +109,7 @@ def _pace_line(p: dict) -> str:
 def test_the_interface_keeps_redrawing_while_a_large_library_opens(ui):
     """The file is read in a worker thread (the C reader releases the GIL) and a timer
     redraws only the sidebar, 10 times a second.  What slows the window is Blender's own
-    answer to the edit: the Library field's update tags the data, and the viewport
+    answer to the edit: editing any add-on field tags the data, and the viewport
     renders its anti-aliasing samples again (8 by default, 0.2-0.9 s each with the
     software renderer on this machine), whether a library opens or not.  So each
     opening (with the viewport's default anti-aliasing, and with it off: one frame) is

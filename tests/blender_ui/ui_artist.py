@@ -328,9 +328,9 @@ def _type_and_open(path: str):
 
 def _judged_openings(missing: str):
     """The judged opening and its baseline, with Blender's default viewport anti-aliasing
-    and then with it off.  Changing an add-on property that has an update function (the
-    Library field) makes Blender tag the data for an update (``rna_property_update``; even
-    when the function does nothing), and the viewport then renders its anti-aliasing
+    and then with it off.  Editing any add-on property in the interface (the Library
+    field, with its update function or without one) makes Blender tag the data for an
+    update (``rna_property_update``), and the viewport then renders its anti-aliasing
     samples again, one frame each: 8 by default, each 0.2-0.9 s with the software
     renderer under Xvfb on a busy 2-core machine.  That is Blender's cost of the edit,
     not the opening's, so each opening is compared with the same edit opening nothing
