@@ -363,7 +363,7 @@ def markdown(res: dict) -> str:
                        f"| {r['style_seconds']:.0f} | {sum(crit)}/9" + (f" (not: {', '.join(miss)})" if miss else "") + " |")
         out += ["", "Baked in Blender and read back from the saved .blend (R7), and along the path:", "",
                 "| style | R7 FD / jerk / planted / skate | path FD / jerk / planted / skate / error |",
-                "|---|---|---|---|"]
+                "|---|---|---|"]
         for st, r in [("neutral", res.get("neutral", {}))] + list(res["styles"].items()):
             b = r.get("R7 Blender bake, read back from .blend")
             p = r.get("R6 path")
