@@ -58,6 +58,8 @@ GOAL_SWAP_TIME = 1.0
 #: never / 1.19 -> 1.37 / 1.13 / 1.19 / 1.17 x free walking time
 RIGHT_OF_WAY = 4.0
 MIN_RESPONSIBILITY = 0.1
+#: ... and one within PASS_RADIUS (m) of its goal that is pushed away from it stops too
+PASS_RADIUS = 0.6
 
 
 @dataclass
@@ -169,6 +171,7 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
     vel = np.zeros((n, 2))
     arrived = np.full(n, np.nan)
     track = [pos.copy()]
+    last_left = np.full(n, np.inf)
     settle_steps = int(round(SETTLE_TIME / dt))
     route_of = np.arange(n)                 # which route each agent walks (groups trade)
     lengths = np.array([r.length for r in routes])
@@ -186,7 +189,11 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
             left_of[i] = left
             stalled = (k >= settle_steps and left <= SETTLE_RADIUS and
                        np.linalg.norm(pos[i] - track[k - settle_steps][i]) < SETTLE_MOVE)
-            if left <= ARRIVE_RADIUS or stalled:
+            # near its goal and being pushed away from it (others pass across it): it stops
+            # where it is, rather than be carried past and loop back (a hook no walk follows)
+            pushed = left <= PASS_RADIUS and left > last_left[i] + 1e-3
+            last_left[i] = left
+            if left <= ARRIVE_RADIUS or stalled or pushed:
                 arrived[i] = t
                 continue
             d = target - pos[i]
@@ -282,7 +289,33 @@ def _track_path(plan: Plan, spacing: float = 0.25) -> Tuple[np.ndarray, np.ndarr
     t = np.interp(marks, prog[keep], plan.times[keep])
     x = np.interp(marks, prog[keep], plan.positions[keep, 0])
     z = np.interp(marks, prog[keep], plan.positions[keep, 1])
-    return np.stack([x, z], 1), t
+    return _unhook(np.stack([x, z], 1), t)
+
+
+#: a planned track's corner sharper than this (radians) is a disc's jostle, not a turn a
+#: walker makes: its point is dropped (``_unhook``)
+TRACK_MAX_TURN = math.radians(75.0)
+
+
+def _unhook(path: np.ndarray, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """(path, times) without the points where the track turns sharper than
+    ``TRACK_MAX_TURN``: where a disc was pushed back and forth among others, or hooked
+    round at its goal. The walk waits there instead (``retime_to_plan``), and its length
+    is measured to the real end of the track (a hook at the end made the walk's end look
+    short of it, and the walk overshot its goal by a metre or more)."""
+    keep = np.ones(len(path), bool)
+    while True:
+        idx = np.flatnonzero(keep)
+        if len(idx) < 3:
+            break
+        seg = np.diff(path[idx], axis=0)
+        head = np.arctan2(seg[:, 0], seg[:, 1])
+        turn = np.abs((np.diff(head) + np.pi) % (2 * np.pi) - np.pi)
+        sharp = np.flatnonzero(turn > TRACK_MAX_TURN)
+        if sharp.size == 0:
+            break
+        keep[idx[1 + sharp[np.argmax(turn[sharp])]]] = False   # the sharpest first
+    return path[keep], t[keep]
 
 
 #: after synthesis, an agent whose hips come closer than MIN_DISTANCE (m) to another's has
@@ -302,11 +335,25 @@ def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[
     terrain ``f(x, z) -> y``) when given; motion k starts at ``agents[k].delay``. With
     `min_distance` (m; None: off) the walks of agents that come closer than that are
     drawn again (``separate_walks``)."""
-    walk = lambda k, s: _walk_agent(library, agents[k], plans[k], s, action, ground)  # noqa: E731
+    strides = {a.style: crowd_strides(library, a.style, action) for a in agents}
+    walk = lambda k, s: _walk_agent(library, agents[k], plans[k], s, action, ground,  # noqa: E731
+                                    strides[agents[k].style])
     out = [walk(k, seed + 7919 * k) for k in range(len(agents))]
     if min_distance is not None and len(out) > 1:
         out = separate_walks(agents, out, walk, seed, float(min_distance), plans=plans)
     return out
+
+
+#: steps drawn per primitive for a crowd's one estimate of a style's strides (a walk alone
+#: estimates them from 64 of its own draws: 60 % of a crowd's synthesis time)
+CROWD_STRIDE_SAMPLES = 256
+
+
+def crowd_strides(library: Library, style: str, action: str = "walk") -> dict:
+    """The style's stride per primitive (m, ``synthesis.style_strides``) that every walk of
+    a crowd in that style is sized by: estimated once per library (cached)."""
+    return library.derived(("crowd_strides", action, style), lambda: synthesis.style_strides(
+        library, action, style, n=CROWD_STRIDE_SAMPLES))
 
 
 def _hips_tracks(agents: Sequence[Agent], motions) -> Tuple[np.ndarray, float]:
@@ -402,8 +449,8 @@ def separate_walks(agents: Sequence[Agent], motions: List, walk, seed: int,
     return motions
 
 
-def _walk_agent(library: Library, a: Agent, p: Plan, seed: int, action: str, ground
-                ) -> "synthesis.GeneratedMotion":
+def _walk_agent(library: Library, a: Agent, p: Plan, seed: int, action: str, ground,
+                strides: Optional[dict] = None) -> "synthesis.GeneratedMotion":
     """One agent walked along its planned track, retimed to the plan."""
     path, t_at = _track_path(p)
     if len(path) < 2 or np.linalg.norm(path[-1] - path[0]) < 1e-3:
@@ -421,7 +468,8 @@ def _walk_agent(library: Library, a: Agent, p: Plan, seed: int, action: str, gro
     g = synthesis.generate_motion(library, style=a.style, seed=seed, path=path,
                                   action=action, speed=profile, ground=ground,
                                   style_changes=a.style_changes,
-                                  path_lookahead=TRACK_LOOKAHEAD, arrive="stand")
+                                  path_lookahead=TRACK_LOOKAHEAD, arrive="stand",
+                                  strides=strides)
     return retime_to_plan(g, path, marks, t_at)
 
 

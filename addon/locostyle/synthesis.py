@@ -697,7 +697,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                     smooth: Optional[float] = None, path_mode: Optional[str] = None,
                     speed=None, ground=None, style_changes: Sequence[Tuple[float, str]] = (),
                     path_lookahead: Optional[float] = None,
-                    arrive: str = "walk") -> GeneratedMotion:
+                    arrive: str = "walk",
+                    strides: Optional[dict] = None) -> GeneratedMotion:
     """Generate one motion (see the module doc). path: (N, 2) ground points (x, z) in metres;
     path_mode "steer" or "select" (``PATH_MODES``; None: "select" when `candidates` is
     given, else "steer"); speed: target walking speed (m/s), or a function of the metres
@@ -710,7 +711,10 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     (``pathfollow.LOOKAHEAD``; smaller follows tighter, for planned crowd tracks);
     arrive: "walk" ends on the last step's touchdown at walking speed, "stand" slows the
     last ``stitching.SETTLE_SECONDS`` down to rest on that touchdown, both feet planted, on
-    the same spot (``ARRIVALS``; a crowd agent arriving at its goal)."""
+    the same spot (``ARRIVALS``; a crowd agent arriving at its goal);
+    strides: the style's stride per primitive (m, as ``style_strides`` gives) to size the
+    walk to the path with (None: estimated from this seed's own draws; a crowd passes one
+    estimate for all its walks of a style)."""
     if arrive not in ARRIVALS:
         raise ValueError(f"arrive must be one of {ARRIVALS}, got {arrive!r}")
     t0 = time.perf_counter()
@@ -721,7 +725,8 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
     poly = None
     if path is not None:
         poly = Polyline(path_polyline(path))
-        strides = style_strides(library, action, style, consistent=consistent, seed=seed, z=z)
+        if strides is None:
+            strides = style_strides(library, action, style, consistent=consistent, seed=seed, z=z)
         steps = steps_for_path(library, action, poly.length, strides=strides)
         _, end_stride, steady_stride = _stride_summary(graph, strides)
         start_pos, start_heading = poly.p[0].copy(), poly.point(0.0)[1]
