@@ -683,7 +683,9 @@ def steps_for_path(library: Library, action: str, length: float, style: Optional
     else:
         stride = style_strides(library, action, style, consistent=consistent, seed=seed)
     begin, end, ds = _stride_summary(g, stride)
-    want = 2 + max(0, int(round((length - begin - end) / ds)))
+    # a begin and an end step where the graph has them (a library of steady steps only
+    # has neither: counting two for them made every path walk two steps too long)
+    want = bool(g.begin) + bool(g.end) + max(0, int(round((length - begin - end) / ds)))
     lengths = g.possible_lengths(max(want + 6, 8))
     if not lengths:
         raise ValueError(f"motion graph '{action}' admits no walk from standing to standing")

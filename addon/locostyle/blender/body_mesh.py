@@ -92,11 +92,16 @@ def attach_body(armature: bpy.types.Object, collection=None, mesh: bpy.types.Mes
     body.parent = armature
     names = list(mesh.get("locostyle_groups", []))
     ranges = list(mesh.get("locostyle_ranges", []))
-    for k, bone in enumerate(names):
-        group = body.vertex_groups.new(name=bone)
-        if len(mesh.vertices) and body.vertex_groups[bone].index == k:
-            start, count = ranges[2 * k], ranges[2 * k + 1]
-            group.add(list(range(start, start + count)), 1.0, 'REPLACE')
+    # since Blender 3.0 the group names live in the mesh, like the weights: a body on a
+    # mesh another body already skinned has them all (a crowd's bodies share one mesh;
+    # naming them again for every body added 21 more names to the shared mesh each time,
+    # each checked against all the others: 264 s for 1,000 bodies)
+    if [g.name for g in body.vertex_groups] != names:
+        for k, bone in enumerate(names):
+            group = body.vertex_groups.new(name=bone)
+            if len(mesh.vertices) and group.index == k:
+                start, count = ranges[2 * k], ranges[2 * k + 1]
+                group.add(list(range(start, start + count)), 1.0, 'REPLACE')
     mod = body.modifiers.new("Armature", 'ARMATURE')
     mod.object = armature
     return body
