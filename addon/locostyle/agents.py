@@ -45,6 +45,8 @@ ARRIVE_RADIUS = 0.2
 SETTLE_TIME = 2.0
 SETTLE_MOVE = 0.15
 SETTLE_RADIUS = 1.5
+#: ... and one within PASS_RADIUS (m) of its goal that is pushed away from it stops too
+PASS_RADIUS = 0.6
 #: every GOAL_SWAP_TIME seconds the agents of a group (``Agent.group``) still walking trade
 #: routes pairwise wherever that lowers the sum of their squared distances to their goals
 #: (assignments that minimise it do not cross): in the 4 x 10 crossing, streams whose order
@@ -58,8 +60,6 @@ GOAL_SWAP_TIME = 1.0
 #: never / 1.19 -> 1.37 / 1.13 / 1.19 / 1.17 x free walking time
 RIGHT_OF_WAY = 4.0
 MIN_RESPONSIBILITY = 0.1
-#: ... and one within PASS_RADIUS (m) of its goal that is pushed away from it stops too
-PASS_RADIUS = 0.6
 
 
 @dataclass
