@@ -157,3 +157,73 @@ def test_a_group_trades_goals_instead_of_queueing_behind_standing_members():
         assert p.arrival is not None and p.arrival < 1.4 * 10.0 / 1.2
         assert np.linalg.norm(p.positions[-1] - p.route[-1]) < 0.3
     assert plans[-1].route[-1][1] == pytest.approx(9.0)        # it took a place in the row
+
+
+def test_an_agent_pushed_past_its_goal_stops_there_instead_of_looping_back():
+    """A walks north to (0, 5); B crosses just beyond A's goal as A arrives. The plan lets
+    A stop where B's passing pushes it away from its goal (within PASS_RADIUS) rather
+    than be carried on past it and loop back: without that rule A was carried 1 m past its
+    goal and came back 2.8 s later, a hook that no walk follows."""
+    def plan(pass_radius):
+        old = ag.PASS_RADIUS
+        ag.PASS_RADIUS = pass_radius
+        try:
+            a = ag.Agent(route=np.array([[0.0, 0.0], [0.0, 5.0]]), speed=1.2)
+            b = ag.Agent(route=np.array([[-6.0, 5.3], [6.0, 5.3]]), speed=1.3)
+            return ag.plan_crowd([a, b])[0]
+        finally:
+            ag.PASS_RADIUS = old
+    carried = plan(0.0)
+    assert carried.positions[:, 1].max() > 5.5        # the old rule: carried past, back later
+    p = plan(ag.PASS_RADIUS)
+    assert p.positions[:, 1].max() < 5.1              # never past its goal
+    assert np.linalg.norm(p.positions[-1] - [0.0, 5.0]) <= ag.PASS_RADIUS
+    assert p.arrival is not None and p.arrival < carried.arrival - 2.0
+
+
+def test_a_planned_track_is_walked_without_its_hooks(lib):  # noqa: F811
+    """A planned track that overshoots its end by 0.8 m and comes back (a disc carried
+    past its goal) becomes a path without turns sharper than TRACK_MAX_TURN, ending where
+    the plan ends; the walk along it stops within 0.3 m of that end (with the hook in the
+    path the walk's end looked short of it, and walks overshot their goals by 1-1.5 m)."""
+    t = np.arange(0.0, 8.01, 0.1)
+    z = np.concatenate([np.linspace(0.0, 6.8, 60), np.linspace(6.8, 6.0, len(t) - 60)])
+    x = np.where(t > 6.0, 0.1 * (t - 6.0) / 2.0, 0.0)
+    plan = ag.Plan(times=t, positions=np.stack([x, z], 1), arrival=8.0, speed=1.2)
+    path, t_at = ag._track_path(plan)
+    seg = np.diff(path, axis=0)
+    head = np.arctan2(seg[:, 0], seg[:, 1])
+    turns = np.abs((np.diff(head) + np.pi) % (2 * np.pi) - np.pi)
+    assert turns.max() <= ag.TRACK_MAX_TURN
+    assert np.allclose(path[-1], plan.positions[-1]) and np.all(np.diff(t_at) > 0)
+    assert path[:, 1].max() < 6.3                      # the hook is gone
+    agent = ag.Agent(route=np.array([[0.0, 0.0], [0.1, 6.0]]))
+    g = ag.synthesise_crowd(lib, [agent], [plan])[0]
+    assert np.linalg.norm(g.positions[-1, 0, [0, 2]] - plan.positions[-1]) < 0.3
+    assert g.positions[:, 0, 2].max() < 6.3
+
+
+def test_a_crowd_sizes_its_walks_from_one_stride_estimate_per_style(lib):  # noqa: F811
+    """Every walk of a crowd in one style is sized by the same stride estimate
+    (crowd_strides, cached on the library); and a path of L metres takes L / stride steps
+    on a graph of steady steps only (the shared libraries' graphs have no begin or end
+    nodes: counting two steps for them made every path walk 1.2 m too long, drawn again
+    by the length fix)."""
+    from types import SimpleNamespace
+
+    from locostyle.graph import MotionGraph
+
+    s1 = ag.crowd_strides(lib, "neutral")
+    assert ag.crowd_strides(lib, "neutral") is s1
+    assert set(s1) == set(lib.primitive_names("walk")) and all(v > 0.1 for v in s1.values())
+    steady = MotionGraph("walk", ["L", "R"], {("L", "R"): 5, ("R", "L"): 5}, {}, {})
+    fake = SimpleNamespace(graph=lambda action: steady)
+    for length in (6.0, 9.0, 12.0):
+        n = synthesis.steps_for_path(fake, "walk", length, strides={"L": 0.6, "R": 0.6})
+        assert abs(n - length / 0.6) <= 1, (length, n)
+    with_ends = MotionGraph("walk", ["B", "L", "R", "E"],
+                            {("B", "R"): 5, ("R", "L"): 5, ("L", "R"): 5, ("L", "E"): 5},
+                            {"B": 5}, {"E": 5})
+    fake = SimpleNamespace(graph=lambda action: with_ends)
+    n = synthesis.steps_for_path(fake, "walk", 9.0, strides={"B": 0.3, "E": 0.3, "L": 0.6, "R": 0.6})
+    assert abs(n - (2 + 8.4 / 0.6)) <= 1     # a begin and an end step, the rest steady
