@@ -296,3 +296,33 @@ def test_export_bvh_reads_back():
     assert bpy.ops.locostyle.export_fbx(filepath=str(fbx)) == {'FINISHED'}
     assert fbx.is_file() and fbx.stat().st_size > 10000
     assert b"AnimationCurve" in fbx.read_bytes()
+
+
+def test_crowd_bodies_share_one_mesh_with_one_group_per_bone():
+    """A crowd's bodies are linked duplicates of one mesh; since Blender 3.0 the vertex
+    group names live in that mesh, so it holds one group per bone (every body naming its
+    groups again grew it by 21 names a body: quadratic, 264 s for 1,000 bodies, and a
+    slow .blend), and every body still deforms with its own armature."""
+    path = blutil.train_tiny_library()
+    blutil.enable_addon()
+    import locostyle.blender as lsb
+
+    rigs = lsb.generate(library=str(path), count=12, layout="GRID", seed=2, steps=4, spacing=1.5,
+                        body=True, bake=True, remove_drivers=True, name="shared")
+    bodies = [c for r in rigs for c in r.children if c.type == 'MESH']
+    assert len(bodies) == 12
+    mesh = bodies[0].data
+    assert all(b.data == mesh for b in bodies)                 # linked duplicates
+    bones = [b.name for b in rigs[0].data.bones]
+    assert [g.name for g in bodies[5].vertex_groups] == bones  # one group per bone, in order
+    weighted = sum(1 for v in mesh.vertices if len(v.groups) == 1)
+    assert weighted == len(mesh.vertices)                      # each vertex on its one bone
+    scene = bpy.context.scene
+    scene.frame_set(scene.frame_start + 10)
+    dg = bpy.context.evaluated_depsgraph_get()
+    for body, arm_obj in ((bodies[0], rigs[0]), (bodies[11], rigs[11])):
+        ev = body.evaluated_get(dg).to_mesh()
+        hips = arm_obj.matrix_world @ arm_obj.pose.bones["Hips"].head
+        centre = body.matrix_world @ (sum((v.co for v in ev.vertices), ev.vertices[0].co * 0) / len(ev.vertices))
+        assert (centre - hips).length < 1.0, (centre, hips)   # the body moves with its rig
+        body.evaluated_get(dg).to_mesh_clear()
