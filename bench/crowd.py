@@ -92,8 +92,9 @@ def crossing(n_per_stream: int = 10, length: float = 16.0, seed: int = 0):
     return out
 
 
-def scale_scene(n: int, seed: int = 0, size: float = 60.0):
-    """n agents on a grid walking to random goals about 10 m away (about 300 frames)."""
+def scale_pairs(n: int, seed: int = 0, size: float = 60.0):
+    """n (start, goal) ground points (x, z): starts on a grid over `size` metres, each goal
+    9 m away in a random direction (also bench/crowd_blender.py's --scale scene)."""
     rng = np.random.default_rng(seed)
     side = int(math.ceil(math.sqrt(n)))
     spacing = size / side
@@ -101,9 +102,13 @@ def scale_scene(n: int, seed: int = 0, size: float = 60.0):
     for i in range(n):
         a = np.array([(i % side) * spacing, (i // side) * spacing])
         ang = rng.uniform(0, 2 * math.pi)
-        b = a + 9.0 * np.array([math.sin(ang), math.cos(ang)])
-        out.append(ag.Agent(route=np.array([a, b])))
+        out.append((a, a + 9.0 * np.array([math.sin(ang), math.cos(ang)])))
     return out
+
+
+def scale_scene(n: int, seed: int = 0, size: float = 60.0):
+    """n agents on a grid walking to random goals about 10 m away (about 300 frames)."""
+    return [ag.Agent(route=np.array([a, b])) for a, b in scale_pairs(n, seed, size)]
 
 
 def end_speed_m_s(positions: np.ndarray, frame_time: float, seconds: float = 0.1) -> float:

@@ -11,7 +11,7 @@ the .blend in a fresh Blender.
 caller, or run with --open to time it here in a subprocess)."""
 import argparse
 import json
-import math
+import os
 import resource
 import subprocess
 import sys
@@ -35,15 +35,10 @@ def curve(name, pts):
 def scale_routes(n, seed=0, size=60.0):
     """n (start, goal) empty pairs: bench/crowd.py's scale scene (a grid over `size` metres,
     each goal 9 m away in a random direction), in Blender's axes (core x, z -> X, -Y)."""
-    import numpy as np
-    rng = np.random.default_rng(seed)
-    side = int(math.ceil(math.sqrt(n)))
-    spacing = size / side
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from crowd import scale_pairs
     out = []
-    for i in range(n):
-        a = np.array([(i % side) * spacing, (i // side) * spacing])
-        ang = rng.uniform(0, 2 * math.pi)
-        b = a + 9.0 * np.array([math.sin(ang), math.cos(ang)])
+    for i, (a, b) in enumerate(scale_pairs(n, seed, size)):
         pair = []
         for tag, p in (("S", a), ("G", b)):
             e = bpy.data.objects.new(f"{tag}{i:04d}", None)
