@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import locostyle
-from locostyle import nn, store, synthesis
+from locostyle import nn, pathfollow, store, synthesis
 from locostyle.library import Library, MotionDecoder, composing_pays, vae_decoder_size
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -16,12 +16,16 @@ OLD = DATA / "library_store_v1.lib"
 def test_a_file_of_the_previous_format_loads_and_samples_as_before(monkeypatch):
     """tests/data/library_store_v1.lib was written by the code before lean libraries
     (store format 1, library format 2, float32, whole style decoders); its samples were
-    saved beside it by that code, whose styled steps had no variation transfer (set off
-    here: the file, not the synthesis, is under test). Bit for bit with the numpy that
+    saved beside it by that code, whose styled steps had no variation transfer and whose
+    straight walks were steered from the swaying hips 0.7 m ahead (set so here: the file,
+    not the synthesis, is under test). Bit for bit with the numpy that
     wrote them (Debian 12's); other numpy versions round a few float32 sums differently
     (the chroots' 2.x: 1 ulp), so there the samples must agree to float32 rounding."""
     monkeypatch.setattr(synthesis, "VARIATION_TRANSFER", 0.0)
     monkeypatch.setattr(synthesis, "EXAMPLE_VARIATION", 0.0)
+    # ... nor the later steering of straight walks (aim 3 m ahead, from the smoothed track)
+    monkeypatch.setattr(synthesis, "STRAIGHT_LOOKAHEAD", pathfollow.LOOKAHEAD)
+    monkeypatch.setattr(pathfollow, "SWAY_FREE_AIM", False)
     raw = OLD.read_bytes()
     assert int.from_bytes(raw[8:12], "little") == 1
     lib = Library.load(OLD)
