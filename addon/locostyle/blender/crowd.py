@@ -608,7 +608,9 @@ def select_only(objects: Sequence[bpy.types.Object], view_layer=None) -> None:
     """Make ``objects`` the selection of the view layer, the first one active."""
     view_layer = view_layer or bpy.context.view_layer
     for obj in view_layer.objects:
-        if obj.select_get(view_layer=view_layer):
+        # None: an object deleted a moment ago (helpers removed after a bake; Blender 4.x
+        # lists it until the view layer is rebuilt)
+        if obj is not None and obj.select_get(view_layer=view_layer):
             obj.select_set(False, view_layer=view_layer)
     for obj in objects:
         if obj.name in view_layer.objects:
