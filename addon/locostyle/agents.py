@@ -250,15 +250,23 @@ def _trade_routes(groups: List[np.ndarray], moving: np.ndarray, pos: np.ndarray,
         goals = np.array([routes[r].goal for r in route_of[m]])
         d2 = ((pos[m][:, None, :] - goals[None, :, :]) ** 2).sum(axis=2)  # agent x goal
         assign = np.arange(len(m))          # agent a walks to goals[assign[a]]
+        rows = np.arange(len(m))
         for _ in range(passes):
             swapped = False
             for a in range(len(m)):
-                for b in range(a + 1, len(m)):
-                    now = d2[a, assign[a]] + d2[b, assign[b]]
-                    then = d2[a, assign[b]] + d2[b, assign[a]]
-                    if then < now - 1e-6:
-                        assign[a], assign[b] = assign[b], assign[a]
-                        swapped = True
+                # a against every later b, in order: the first b that a swap improves is
+                # swapped, and the scan goes on from there with a's new goal
+                start = a + 1
+                while start < len(m):
+                    b = rows[start:]
+                    gain = (d2[a, assign[a]] + d2[b, assign[b]]) - (d2[a, assign[b]] + d2[b, assign[a]])
+                    hit = np.flatnonzero(gain > 1e-6)
+                    if hit.size == 0:
+                        break
+                    j = start + int(hit[0])
+                    assign[a], assign[j] = assign[j], assign[a]
+                    swapped = True
+                    start = j + 1
             if not swapped:
                 break
         route_of[m] = route_of[m][assign]
