@@ -100,19 +100,27 @@ def flatten_toes(positions: np.ndarray, planted: np.ndarray, ankle: int, toe: in
     return out
 
 
-def toe_to_height(positions: np.ndarray, frame: int, ankle: int, toe: int, height: float) -> None:
-    """Turn one frame's foot about its ankle (in place, the foot's length kept, its
-    direction on the ground kept) so that the toe is at `height`; left as it is where the
-    foot cannot reach that height."""
-    a = positions[frame, ankle].astype(np.float64)
-    v = positions[frame, toe].astype(np.float64) - a
+def turned_to_height(pivot: np.ndarray, point: np.ndarray, height: float) -> Optional[np.ndarray]:
+    """`point` turned about `pivot` (their distance and the direction between them on the
+    ground kept) to stand at `height`; None where it cannot reach that height."""
+    a = np.asarray(pivot, dtype=np.float64)
+    v = np.asarray(point, dtype=np.float64) - a
     length = float(np.linalg.norm(v))
     dy = float(height) - a[1]
     flat = math.hypot(v[0], v[2])
     if length < 1e-6 or flat < 1e-6 or abs(dy) >= length:
-        return
+        return None
     k = math.sqrt(length * length - dy * dy) / flat
-    positions[frame, toe] = (a + np.array([v[0] * k, dy, v[2] * k])).astype(positions.dtype)
+    return a + np.array([v[0] * k, dy, v[2] * k])
+
+
+def toe_to_height(positions: np.ndarray, frame: int, ankle: int, toe: int, height: float) -> None:
+    """Turn one frame's foot about its ankle (in place, the foot's length kept, its
+    direction on the ground kept) so that the toe is at `height`; left as it is where the
+    foot cannot reach that height."""
+    t = turned_to_height(positions[frame, ankle], positions[frame, toe], height)
+    if t is not None:
+        positions[frame, toe] = t.astype(positions.dtype)
 
 
 def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: int = DEFAULT_RAMP,
@@ -298,13 +306,9 @@ def rest_feet(positions: np.ndarray, frames: int, bone_lengths: Optional[np.ndar
                 a = out[f, ankle].astype(np.float64)
                 t = out[f, toe].astype(np.float64).copy()
                 t[1] = min(t[1], floor_t + GROUND_TOLERANCE)
-                v = a - t
-                length, flat = float(np.linalg.norm(v)), math.hypot(v[0], v[2])
-                dy = floor_a - t[1]
-                if length < 1e-6 or flat < 1e-6 or abs(dy) >= length:
+                want = turned_to_height(t, a, floor_a)     # the heel down, about the toe
+                if want is None:
                     continue
-                k = math.sqrt(length * length - dy * dy) / flat
-                want = t + np.array([v[0] * k, dy, v[2] * k])
                 targets[f] = ramp[j] * want + (1.0 - ramp[j]) * a
                 toe_y[f] = ramp[j] * t[1] + (1.0 - ramp[j]) * out[f, toe, 1]
         up = float(bone_lengths[knee - 1]) if bone_lengths is not None else 0.0
@@ -321,5 +325,5 @@ def rest_feet(positions: np.ndarray, frames: int, bone_lengths: Optional[np.ndar
     return out
 
 
-__all__ = ["clean_feet", "rest_feet", "flatten_toes", "heel_lift_frame", "pin_targets", "planted_mask",
+__all__ = ["clean_feet", "rest_feet", "turned_to_height", "flatten_toes", "heel_lift_frame", "pin_targets", "planted_mask",
            "stance_mask", "toe_to_height"]
