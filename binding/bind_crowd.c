@@ -26,16 +26,18 @@ static int crowd_buf(PyObject *obj, Py_buffer *view, Py_ssize_t count, int writa
 }
 
 /* orca_velocities(pos, vel, pref, radius, max_speed, responsibility|None, n, time_horizon,
- *                 neighbor_dist, max_neighbors, dt, out[, search[, dense_pass[, contact_iterations]]])
+ *                 neighbor_dist, max_neighbors, dt, out[, search[, dense_pass[, contact_iterations
+ *                 [, forward_only]]]])
  *   -- fills out (n*2) */
 static PyObject *py_orca_velocities(PyObject *module, PyObject *args)
 {
     PyObject *obj[7]; /* pos, vel, pref, radius, max_speed, responsibility, out */
-    int n, max_neighbors, search = LS_ORCA_GRID, dense_pass = 1, contact_iterations = 4;
+    int n, max_neighbors, search = LS_ORCA_GRID, dense_pass = 1, contact_iterations = 4,
+        forward_only = 0;
     float time_horizon, neighbor_dist, dt;
-    if (!PyArg_ParseTuple(args, "OOOOOOiffifO|iii", &obj[0], &obj[1], &obj[2], &obj[3], &obj[4], &obj[5], &n,
+    if (!PyArg_ParseTuple(args, "OOOOOOiffifO|iiii", &obj[0], &obj[1], &obj[2], &obj[3], &obj[4], &obj[5], &n,
                           &time_horizon, &neighbor_dist, &max_neighbors, &dt, &obj[6], &search, &dense_pass,
-                          &contact_iterations))
+                          &contact_iterations, &forward_only))
         return NULL;
     if (n < 0) return PyErr_Format(PyExc_ValueError, "orca: n is %d; expected >= 0", n);
     static const char *const names[7] = {"pos", "vel", "pref", "radius", "max_speed", "responsibility", "out"};
@@ -60,6 +62,7 @@ static PyObject *py_orca_velocities(PyObject *module, PyObject *args)
     p.search = search;
     p.dense_pass = dense_pass;
     p.contact_iterations = contact_iterations;
+    p.forward_only = forward_only;
     ls_error err = {0};
     int st;
     Py_BEGIN_ALLOW_THREADS
@@ -75,9 +78,9 @@ static PyObject *py_orca_velocities(PyObject *module, PyObject *args)
 static PyMethodDef crowd_methods[] = {
     {"orca_velocities", py_orca_velocities, METH_VARARGS,
      "orca_velocities(pos, vel, pref, radius, max_speed, responsibility, n, time_horizon, neighbor_dist, "
-     "max_neighbors, dt, out, search=0, dense_pass=1, contact_iterations=4): ORCA velocities of n agents "
+     "max_neighbors, dt, out, search=0, dense_pass=1, contact_iterations=4, forward_only=0): ORCA velocities of n agents "
      "into out (float32, n*2); responsibility may be None; search 0 = grid, 1 = all pairs; dense_pass 0 and "
-     "contact_iterations 0 = plain RVO2."},
+     "contact_iterations 0 = plain RVO2; forward_only 1: never against the preferred velocity."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -100,6 +100,19 @@ def test_head_on_walk_keeps_the_discs_apart_symmetrically():
         np.testing.assert_allclose(track[-1], [[4, 0], [-4, 0]], atol=1e-3)
 
 
+def test_forward_only_stops_where_plain_orca_backs_away():
+    # heading +x, a non-avoiding agent coming head-on, static discs either side: plain
+    # ORCA backs away; forward_only keeps v . pref >= 0 exactly and stops instead
+    pos = [[0, 0], [0.8, 0], [0, 0.6], [0, -0.6]]
+    vel = [[1, 0], [-1.2, 0], [0, 0], [0, 0]]
+    args = (pos, vel, vel, 0.25, [1.3, 1.3, 0, 0])
+    kw = dict(responsibility=[1, 0, 1, 1], time_horizon=2.0, **PLAIN)
+    assert av.orca_velocities(*args, **kw)[0, 0] < -0.1
+    out = av.orca_velocities(*args, forward_only=True, **kw)
+    assert -1e-6 <= out[0, 0] < 0.2
+    assert out[1].tolist() == [np.float32(-1.2), 0.0]
+
+
 def test_walker_goes_around_a_static_agent():
     start, goal = [[-3, 0], [0, 0.01]], [[3, 0], [0, 0.01]]
     track = av.simulate(start, goal, 0.25, 1.3, 100, max_speed=[1.3, 0.0])

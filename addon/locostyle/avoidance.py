@@ -80,7 +80,8 @@ def orca_velocities(positions, velocities, preferred, radius: ArrayLike, max_spe
                     time_horizon: float = TIME_HORIZON, neighbor_dist: float = NEIGHBOR_DIST,
                     max_neighbors: int = MAX_NEIGHBORS, dt: float = DT, *,
                     responsibility: Optional[ArrayLike] = None, search: str = "grid",
-                    dense_pass: bool = True, contact_iterations: int = CONTACT_ITERATIONS) -> np.ndarray:
+                    dense_pass: bool = True, contact_iterations: int = CONTACT_ITERATIONS,
+                    forward_only: bool = False) -> np.ndarray:
     """New velocities (N, 2) float32 of N agents for one step of ``dt`` (ORCA, see the module doc).
 
     positions, velocities, preferred: (N, 2) arrays, ``(x, z)`` in m and m/s: where the
@@ -94,7 +95,9 @@ def orca_velocities(positions, velocities, preferred, radius: ArrayLike, max_spe
     search, "grid" (default, linear in N) or "all_pairs" (O(N^2), the reference: the same
     result bit for bit); dense_pass, re-plan around agents whose constraints could not all
     be met; contact_iterations (0..1000), sweeps of the pass that removes overlaps left at
-    the end of the step. ``dense_pass=False, contact_iterations=0`` is plain ORCA (RVO2).
+    the end of the step. ``dense_pass=False, contact_iterations=0`` is plain ORCA (RVO2);
+    forward_only, never a velocity against the preferred one (v . preferred >= 0, kept
+    exactly): agents slow down, stop or side-step but do not back away.
 
     Raises ValueError (shapes, non-finite values, radius <= 0, max_speed < 0, bad
     parameters: the message names the agent and the field) or TypeError (non-numeric input).
@@ -113,7 +116,8 @@ def orca_velocities(positions, velocities, preferred, radius: ArrayLike, max_spe
     out = np.empty((n, 2), dtype=np.float32)
     _native.orca_velocities(pos, vel, pref, rad, vmax, resp, n, _float(time_horizon, "time_horizon"),
                             _float(neighbor_dist, "neighbor_dist"), max_neighbors, _float(dt, "dt"), out,
-                            SEARCH[search], int(bool(dense_pass)), contact_iterations)
+                            SEARCH[search], int(bool(dense_pass)), contact_iterations,
+                            int(bool(forward_only)))
     return out
 
 

@@ -37,6 +37,13 @@
  * random offset of about 1 mm/s in the preferred velocities breaks such ties.
  * dense_pass = 0 and contact_iterations = 0 give plain ORCA as in RVO2.
  *
+ * Walking forward (forward_only = 1).  Each agent with a preferred velocity gets
+ * one more half-plane, v . pref >= 0, kept exactly even where the others cannot
+ * all be met (as RVO2 keeps its obstacle lines): it may slow down, stop or side-
+ * step, but never back away from where it is going.  Discs pushed backwards make
+ * tracks that a walk cannot follow (people waiting for others stop; they do not
+ * walk backwards).  The contact pass may still move it back by a few cm.
+ *
  * Sharing the avoidance: agent i takes the share w_i / (w_i + w_j) of the
  * velocity change that resolves its conflict with neighbour j (and of a contact
  * push), where w is the agent's responsibility (default 1: the classic half and
@@ -84,11 +91,12 @@ typedef struct ls_orca_params {
     int search;             /* enum ls_orca_search */
     int dense_pass;         /* 0 or 1: step 2 above */
     int contact_iterations; /* 0..LS_ORCA_MAX_CONTACT_ITERATIONS: sweeps of step 3 (0: none) */
+    int forward_only;       /* 0 or 1: no velocity against the preferred one (see above) */
 } ls_orca_params;
 
 /* Default parameters for walking people (radius ~0.25 m, ~1.3 m/s):
  * time_horizon 2 s, neighbor_dist 5 m, max_neighbors 10, dt 0.1 s, grid,
- * dense pass on, 4 contact iterations. */
+ * dense pass on, 4 contact iterations, forward_only off. */
 ls_orca_params ls_orca_default_params(void);
 
 /* New velocities (out_vel, [n, 2]) for every agent.  Returns LS_OK, or

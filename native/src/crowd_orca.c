@@ -47,6 +47,7 @@ ls_orca_params ls_orca_default_params(void)
     p.search = LS_ORCA_GRID;
     p.dense_pass = 1;
     p.contact_iterations = 4;
+    p.forward_only = 0;
     return p;
 }
 
@@ -123,15 +124,17 @@ static int lp2(const orca_line *L, int n_lines, double radius, double ox, double
 }
 
 /* Infeasible: minimise the largest violation, from line `begin` on (RVO2's
- * linearProgram3 with no obstacle lines). */
-static void lp3(const orca_line *L, int n_lines, int begin, double radius, orca_line *proj,
+ * linearProgram3); the first `n_hard` lines are kept exactly (RVO2's obstacle lines:
+ * here the forward-only half-plane). */
+static void lp3(const orca_line *L, int n_lines, int n_hard, int begin, double radius, orca_line *proj,
                 double *rx, double *rz)
 {
     double distance = 0.0;
     for (int i = begin; i < n_lines; i++) {
         if (det2(L[i].dx, L[i].dz, L[i].px - *rx, L[i].pz - *rz) <= distance) continue;
         int np = 0;
-        for (int j = 0; j < i; j++) {
+        for (int j = 0; j < n_hard; j++) proj[np++] = L[j];
+        for (int j = n_hard; j < i; j++) {
             orca_line pl;
             double d = det2(L[i].dx, L[i].dz, L[j].dx, L[j].dz);
             if (fabs(d) <= ORCA_EPS) {
@@ -287,6 +290,8 @@ static int check_input(const float *pos, const float *vel, const float *pref, co
                             p->search);
     if (p->dense_pass != 0 && p->dense_pass != 1)
         return ls_error_set(err, LS_ERR_VALUE, "orca: dense_pass is %d; expected 0 or 1", p->dense_pass);
+    if (p->forward_only != 0 && p->forward_only != 1)
+        return ls_error_set(err, LS_ERR_VALUE, "orca: forward_only is %d; expected 0 or 1", p->forward_only);
     if (p->contact_iterations < 0 || p->contact_iterations > LS_ORCA_MAX_CONTACT_ITERATIONS)
         return ls_error_set(err, LS_ERR_VALUE, "orca: contact_iterations is %d; expected 0..%d",
                             p->contact_iterations, LS_ORCA_MAX_CONTACT_ITERATIONS);
@@ -358,6 +363,15 @@ static int agent_velocity(const orca_ws *w, int i, const float *vel, const float
     double inv_tau = 1.0 / p->time_horizon, inv_dt = 1.0 / p->dt;
     double vix = vel[2 * i], viz = vel[2 * i + 1];
     orca_line *L = w->lines;
+    int n_hard = 0;
+    double pl = sqrt(ox * ox + oz * oz);
+    if (p->forward_only && pl > 0.0) { /* a hard half-plane: v . pref >= 0 (no backing away) */
+        L[0].px = L[0].pz = 0.0;
+        L[0].dx = oz / pl;
+        L[0].dz = -ox / pl;
+        n_hard = 1;
+        L++;
+    }
     for (int a = 0; a < n_nb; a++) {
         int j = w->nb[a].idx;
         double rpx = (double)pos[2 * j] - (double)pos[2 * i];
@@ -418,9 +432,11 @@ static int agent_velocity(const orca_ws *w, int i, const float *vel, const float
         ln->px = vix + share * ux;
         ln->pz = viz + share * uz;
     }
-    int fail = lp2(L, n_nb, vmax, ox, oz, 0, rx, rz);
-    if (fail < n_nb) lp3(L, n_nb, fail, vmax, w->proj, rx, rz);
-    return fail < n_nb;
+    L = w->lines;
+    int n_lines = n_nb + n_hard;
+    int fail = lp2(L, n_lines, vmax, ox, oz, 0, rx, rz);
+    if (fail < n_lines) lp3(L, n_lines, n_hard, fail, vmax, w->proj, rx, rz);
+    return fail < n_lines;
 }
 
 /* ---- contact pass ------------------------------------------------------------ */
@@ -567,7 +583,7 @@ int ls_orca_velocities(const float *pos, const float *vel, const float *pref, co
     size_t s_start = grid ? align16((n_buckets + 1) * sizeof(int)) : 0;
     size_t s_order = grid ? align16((size_t)n * sizeof(int)) : 0;
     size_t s_nb = align16(kk * sizeof(orca_nb));
-    size_t s_lines = align16(kk * sizeof(orca_line));
+    size_t s_lines = align16((kk + 1) * sizeof(orca_line)); /* + the forward-only line */
     size_t s_stuck = align16((size_t)n);
     int contact = p->contact_iterations > 0 && n > 1;
     size_t s_pred = contact ? align16(2 * (size_t)n * sizeof(double)) : 0;

@@ -34,7 +34,7 @@ static void test_orca_defaults(void)
     CHECK_NEAR(p.neighbor_dist, 5.0, 0);
     CHECK(p.max_neighbors == 10);
     CHECK_NEAR(p.dt, 0.1, 1e-7);
-    CHECK(p.search == LS_ORCA_GRID && p.dense_pass == 1 && p.contact_iterations == 4);
+    CHECK(p.search == LS_ORCA_GRID && p.dense_pass == 1 && p.contact_iterations == 4 && p.forward_only == 0);
 }
 
 static void test_orca_lone_agent_keeps_pref_or_clips_it(void)
@@ -427,6 +427,9 @@ static void test_orca_bad_input(void)
     q = p; q.contact_iterations = -1;
     CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, N, &q, out, &err) == LS_ERR_VALUE);
     CHECK(msg_has(&err, "contact_iterations is -1", NULL));
+    q = p; q.forward_only = 2;
+    CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, N, &q, out, &err) == LS_ERR_VALUE);
+    CHECK(msg_has(&err, "forward_only is 2; expected 0 or 1", NULL));
     /* NULL err is fine */
     CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, -1, &p, out, NULL) == LS_ERR_VALUE);
 }
@@ -473,6 +476,50 @@ static void cross_scene(float *pos, float *goal, double jitter)
                 a++;
             }
     }
+}
+
+/* forward_only: a velocity against the preferred one is never chosen.  Agent 0 heads +x;
+ * a non-avoiding agent comes at it head-on (1.2 m/s) and static discs 0.6 m on either
+ * side block the sidestep: plain ORCA backs away (vx < 0); with forward_only the extra
+ * half-plane v . pref >= 0 is kept exactly even though the program is infeasible, so the
+ * agent stops where it is (vx = 0 within rounding) instead.  Over random scenes no
+ * velocity points against its preferred one (before the contact pass). */
+static void test_orca_forward_only(void)
+{
+    ls_orca_params p = plain_params(2.0f);
+    ls_error err = {0};
+    float pos[8] = {0, 0, 0.8f, 0, 0, 0.6f, 0, -0.6f}, vel[8] = {1, 0, -1.2f, 0, 0, 0, 0, 0};
+    float pref[8] = {1, 0, -1.2f, 0, 0, 0, 0, 0}, rad[4] = {0.25f, 0.25f, 0.25f, 0.25f};
+    float vmax[4] = {1.3f, 1.3f, 0, 0}, resp[4] = {1, 0, 1, 1}, out[8], fwd[8];
+    CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, 4, &p, out, &err) == LS_OK);
+    CHECK(out[0] < -0.1f); /* plain ORCA: backs away */
+    p.forward_only = 1;
+    CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, 4, &p, fwd, &err) == LS_OK);
+    CHECK(fwd[0] >= -1e-6f && fwd[0] < 0.2f);
+    CHECK(fwd[2] == -1.2f && fwd[3] == 0.0f); /* the non-avoiding agent keeps its way */
+    /* random scenes: never against pref */
+    enum { N = 60 };
+    float P[2 * N], V[2 * N], Q[2 * N], R[N], M[N], O[2 * N];
+    int backs = 0;
+    for (int trial = 0; trial < 20; trial++) {
+        for (int i = 0; i < N; i++) {
+            P[2 * i] = (float)(6 * crowd_uniform()); P[2 * i + 1] = (float)(6 * crowd_uniform());
+            double a = 6.283185307179586 * crowd_uniform();
+            Q[2 * i] = (float)(1.3 * cos(a)); Q[2 * i + 1] = (float)(1.3 * sin(a));
+            V[2 * i] = Q[2 * i]; V[2 * i + 1] = Q[2 * i + 1];
+            R[i] = 0.25f; M[i] = 1.5f;
+        }
+        for (int fo = 0; fo < 2; fo++) {
+            p.forward_only = fo;
+            CHECK(ls_orca_velocities(P, V, Q, R, M, NULL, N, &p, O, &err) == LS_OK);
+            for (int i = 0; i < N; i++) {
+                double dot = (double)O[2 * i] * Q[2 * i] + (double)O[2 * i + 1] * Q[2 * i + 1];
+                if (fo) CHECK(dot >= -1e-5);
+                else backs += dot < -1e-3;
+            }
+        }
+    }
+    CHECK(backs > 0); /* the scenes are dense enough for plain ORCA to back away */
 }
 
 static void test_orca_crossing_crowds(void)
@@ -522,5 +569,6 @@ void tests_crowd(void)
     LS_TEST(test_orca_overlapping_agents_pushed_apart);
     LS_TEST(test_orca_grid_equals_all_pairs);
     LS_TEST(test_orca_bad_input);
+    LS_TEST(test_orca_forward_only);
     LS_TEST(test_orca_crossing_crowds);
 }
