@@ -163,16 +163,17 @@ def test_an_agent_pushed_past_its_goal_stops_there_instead_of_looping_back():
     """A walks north to (0, 5); B crosses just beyond A's goal as A arrives. The plan lets
     A stop where B's passing pushes it away from its goal (within PASS_RADIUS) rather
     than be carried on past it and loop back: without that rule A was carried 1 m past its
-    goal and came back 2.8 s later, a hook that no walk follows."""
+    goal and came back 2.8 s later, a hook that no walk follows. (Measured with the
+    forward-only discs off: they, too, keep A from being carried as far.)"""
     def plan(pass_radius):
-        old = ag.PASS_RADIUS
-        ag.PASS_RADIUS = pass_radius
+        old = ag.PASS_RADIUS, ag.FORWARD_ONLY
+        ag.PASS_RADIUS, ag.FORWARD_ONLY = pass_radius, False
         try:
             a = ag.Agent(route=np.array([[0.0, 0.0], [0.0, 5.0]]), speed=1.2)
             b = ag.Agent(route=np.array([[-6.0, 5.3], [6.0, 5.3]]), speed=1.3)
             return ag.plan_crowd([a, b])[0]
         finally:
-            ag.PASS_RADIUS = old
+            ag.PASS_RADIUS, ag.FORWARD_ONLY = old
     carried = plan(0.0)
     assert carried.positions[:, 1].max() > 5.5        # the old rule: carried past, back later
     p = plan(ag.PASS_RADIUS)
@@ -201,6 +202,20 @@ def test_a_planned_track_is_walked_without_its_hooks(lib):  # noqa: F811
     g = ag.synthesise_crowd(lib, [agent], [plan])[0]
     assert np.linalg.norm(g.positions[-1, 0, [0, 2]] - plan.positions[-1]) < 0.3
     assert g.positions[:, 0, 2].max() < 6.3
+
+
+def test_a_walk_waits_before_a_planned_sidestep_not_after_it():
+    """A disc that stepped 0.6 m aside (for another to pass) and came back: the hook is cut
+    (turn of 143 degrees), and the walk is to be at the cut's start only in time to walk
+    the cut (0.4 m at 1 m/s) when the plan comes back: it waits before the cut, where the
+    plan was out of the other's way, not after it."""
+    path = np.array([[0, 0], [0, 1], [0.6, 1.2], [0, 1.4], [0, 2.4]], dtype=float)
+    t = np.array([0.0, 1.0, 3.0, 5.0, 6.0])
+    p, tt = ag._unhook(path, t)
+    assert p.tolist() == [[0, 0], [0, 1], [0, 1.4], [0, 2.4]] and tt.tolist() == [0, 1, 5, 6]
+    p, tt = ag._unhook(path, t, speed=1.0)
+    assert p.tolist() == [[0, 0], [0, 1], [0, 1.4], [0, 2.4]]
+    np.testing.assert_allclose(tt, [0, 4.6, 5, 6])
 
 
 def test_a_crowd_sizes_its_walks_from_one_stride_estimate_per_style(lib):  # noqa: F811

@@ -60,6 +60,10 @@ GOAL_SWAP_TIME = 1.0
 #: never / 1.19 -> 1.37 / 1.13 / 1.19 / 1.17 x free walking time
 RIGHT_OF_WAY = 4.0
 MIN_RESPONSIBILITY = 0.1
+#: the planned discs never move against their preferred velocity (ORCA's forward-only
+#: half-plane, ``avoidance.orca_velocities``): a disc pushed back makes a track no walk
+#: follows (a walk does not step backwards; it waited ahead of its plan, in the others' way)
+FORWARD_ONLY = True
 
 
 @dataclass
@@ -213,7 +217,8 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
                                             responsibility=resp,
                                             time_horizon=time_horizon,
                                             neighbor_dist=neighbor_dist,
-                                            max_neighbors=max_neighbors, dt=dt)
+                                            max_neighbors=max_neighbors, dt=dt,
+                                            forward_only=FORWARD_ONLY)
             vel = np.asarray(vel, dtype=np.float64)
         else:
             vel = pref
@@ -297,7 +302,7 @@ def _track_path(plan: Plan, spacing: float = 0.25) -> Tuple[np.ndarray, np.ndarr
     t = np.interp(marks, prog[keep], plan.times[keep])
     x = np.interp(marks, prog[keep], plan.positions[keep, 0])
     z = np.interp(marks, prog[keep], plan.positions[keep, 1])
-    return _unhook(np.stack([x, z], 1), t)
+    return _unhook(np.stack([x, z], 1), t, plan.speed)
 
 
 #: a planned track's corner sharper than this (radians) is a disc's jostle, not a turn a
@@ -305,12 +310,17 @@ def _track_path(plan: Plan, spacing: float = 0.25) -> Tuple[np.ndarray, np.ndarr
 TRACK_MAX_TURN = math.radians(75.0)
 
 
-def _unhook(path: np.ndarray, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+def _unhook(path: np.ndarray, t: np.ndarray, speed: Optional[float] = None
+            ) -> Tuple[np.ndarray, np.ndarray]:
     """(path, times) without the points where the track turns sharper than
     ``TRACK_MAX_TURN``: where a disc was pushed back and forth among others, or hooked
     round at its goal. The walk waits there instead (``retime_to_plan``), and its length
     is measured to the real end of the track (a hook at the end made the walk's end look
-    short of it, and the walk overshot its goal by a metre or more)."""
+    short of it, and the walk overshot its goal by a metre or more). With `speed` (m/s),
+    the walk waits before a hook, not after it: it reaches the hook's first point only in
+    time to walk the cut across at that speed when the plan leaves the hook (a disc that
+    stepped aside for another to pass and came back: crossing the cut early put the walk
+    in the other's way)."""
     keep = np.ones(len(path), bool)
     while True:
         idx = np.flatnonzero(keep)
@@ -323,7 +333,13 @@ def _unhook(path: np.ndarray, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         if sharp.size == 0:
             break
         keep[idx[1 + sharp[np.argmax(turn[sharp])]]] = False   # the sharpest first
-    return path[keep], t[keep]
+    idx = np.flatnonzero(keep)
+    t = t.astype(np.float64, copy=True)
+    if speed is not None and speed > 0:
+        for a, b in zip(idx[:-1], idx[1:]):
+            if b - a > 1:     # points dropped between a and b: be at a when the cut starts
+                t[a] = max(t[a], t[b] - float(np.linalg.norm(path[b] - path[a])) / speed)
+    return path[idx], t[idx]
 
 
 #: after synthesis, an agent whose hips come closer than MIN_DISTANCE (m) to another's has
