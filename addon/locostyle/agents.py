@@ -306,8 +306,15 @@ def _track_path(plan: Plan, spacing: float = 0.25) -> Tuple[np.ndarray, np.ndarr
 
 
 #: a planned track's corner sharper than this (radians) is a disc's jostle, not a turn a
-#: walker makes: its point is dropped (``_unhook``)
-TRACK_MAX_TURN = math.radians(75.0)
+#: walker makes: its point is dropped (``_unhook``). 100 degrees rather than 75: a disc's
+#: sidestep out of another's way (and back) turns by 75-100 degrees; cut out, the walk
+#: stayed in the other's way (crossing seeds 0-7, closest hips: 0.46-0.61 m against
+#: 0.33-0.61 at 75; 1,000 agents: 2 pairs under 0.45 m against 4; at 130 a reversal is
+#: kept and the walk turns round into its neighbour, 0.15 m)
+TRACK_MAX_TURN = math.radians(100.0)
+#: ... and of two corners in a row that together turn further than this, the sharper (a
+#: reversal rounded over two points by the smoothing)
+TRACK_MAX_REVERSAL = math.radians(150.0)
 
 
 def _unhook(path: np.ndarray, t: np.ndarray, speed: Optional[float] = None
@@ -330,6 +337,12 @@ def _unhook(path: np.ndarray, t: np.ndarray, speed: Optional[float] = None
         head = np.arctan2(seg[:, 0], seg[:, 1])
         turn = np.abs((np.diff(head) + np.pi) % (2 * np.pi) - np.pi)
         sharp = np.flatnonzero(turn > TRACK_MAX_TURN)
+        if sharp.size == 0 and len(idx) >= 4:   # a U-turn over two corners
+            turn2 = np.abs((head[2:] - head[:-2] + np.pi) % (2 * np.pi) - np.pi)
+            u = np.flatnonzero(turn2 > TRACK_MAX_REVERSAL)
+            if u.size:
+                j = u[np.argmax(turn2[u])]
+                sharp = np.array([j if turn[j] >= turn[j + 1] else j + 1])
         if sharp.size == 0:
             break
         keep[idx[1 + sharp[np.argmax(turn[sharp])]]] = False   # the sharpest first
