@@ -242,3 +242,45 @@ def test_a_crowd_sizes_its_walks_from_one_stride_estimate_per_style(lib):  # noq
     fake = SimpleNamespace(graph=lambda action: with_ends)
     n = synthesis.steps_for_path(fake, "walk", 9.0, strides={"B": 0.3, "E": 0.3, "L": 0.6, "R": 0.6})
     assert abs(n - (2 + 8.4 / 0.6)) <= 1     # a begin and an end step, the rest steady
+
+
+def test_a_slow_crowd_looks_further_ahead(monkeypatch):
+    """Avoidance looks TIME_HORIZON seconds ahead, or as long as the crowd's median
+    preferred speed takes to walk AVOID_DISTANCE where that is longer (slow walkers that
+    looked 2 s ahead saw each other too late and jammed)."""
+    from locostyle import avoidance
+    seen = []
+    real = avoidance.orca_velocities
+
+    def spy(*args, **kw):
+        seen.append(kw["time_horizon"])
+        return real(*args, **kw)
+    monkeypatch.setattr(avoidance, "orca_velocities", spy)
+    for speed, want in ((0.7, ag.AVOID_DISTANCE / 0.7), (1.3, ag.TIME_HORIZON)):
+        seen.clear()
+        crowd = [ag.Agent(route=np.array([[0.0, 0.0], [0.0, 4.0]]), speed=speed),
+                 ag.Agent(route=np.array([[0.3, 4.0], [0.3, 0.0]]), speed=speed)]
+        ag.plan_crowd(crowd)
+        assert seen and np.allclose(seen, want)
+
+
+def test_a_walk_stops_before_where_its_plan_waits(lib):  # noqa: F811
+    """The plan walks 3 m, waits 5 s (creeping to its next point), walks on: the retimed
+    walk pauses at a double support in time, however far its next one is: not more than
+    0.2 m ahead of the plan over the first 3.5 s of the wait (0.06-0.15 m over seeds 3-5;
+    pausing only once ahead, 0.31-0.61 m), and it does walk on to the end."""
+    g = synthesis.generate_motion(lib, steps=12, seed=3)
+    hips = g.positions[:, 0, [0, 2]].astype(np.float64)
+    path = hips[::5]
+    marks = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    speed = marks[-1] / (g.n_frames * g.frame_time)
+    wait_at = min(3.0, 0.5 * marks[-1])
+    t_at = marks / speed + 5.0 * (marks > wait_at)
+    r = ag.retime_to_plan(g, path, marks, t_at)
+    poly = synthesis.Polyline(path)
+    _, s = poly.distance(r.positions[:, 0, [0, 2]].astype(np.float64))
+    t = np.arange(r.positions.shape[0]) * r.frame_time
+    waiting = (t > wait_at / speed) & (t < wait_at / speed + 3.5)   # (it may set off early)
+    ahead = s - np.interp(t, t_at, marks)
+    assert waiting.any() and ahead[waiting].max() < 0.2
+    assert s[-1] > marks[-1] - 0.3

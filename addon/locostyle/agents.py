@@ -30,9 +30,14 @@ from .pathfollow import DensePath
 #: radius (m) of an agent's disc in the plan: two agents' planned tracks stay twice that
 #: apart; the walks follow them within about 10 cm (the hips stay >= 0.45 m apart)
 AGENT_RADIUS = 0.35
-#: planning time step (s) and how far ahead avoidance looks (s)
+#: planning time step (s) and how far ahead avoidance looks (s) ...
 PLAN_DT = 0.1
 TIME_HORIZON = 2.0
+#: ... or, for a slow crowd, as long as it takes to walk this far (m) at the crowd's median
+#: preferred speed (2 s at the neutral library's 1.12 m/s): slow walkers who looked 2 s ahead
+#: saw each other 1.5 m away and jammed (elderly, 0.73 m/s, in the corridor: 1.66 x free
+#: walking time in the plan, 1.15 looking 3 s ahead)
+AVOID_DISTANCE = 2.24
 NEIGHBOR_DIST = 4.0
 MAX_NEIGHBORS = 12
 #: an agent aims at the route point this far (m) beyond its nearest one ...
@@ -151,20 +156,24 @@ class _Route:
 
 def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid: bool = True,
                dt: float = PLAN_DT, max_time: Optional[float] = None, action: str = "walk",
-               time_horizon: float = TIME_HORIZON, neighbor_dist: float = NEIGHBOR_DIST,
+               time_horizon: Optional[float] = None, neighbor_dist: float = NEIGHBOR_DIST,
                max_neighbors: int = MAX_NEIGHBORS,
                right_of_way: float = RIGHT_OF_WAY) -> List[Plan]:
     """Plan every agent's ground track together (see the module doc). Without `avoid`
     each agent simply follows its route. max_time: seconds to plan at most (default: long
     enough for the slowest agent to walk its route three times); right_of_way: seconds
     (``RIGHT_OF_WAY``; 0: off) of lateness over which an agent's share of the avoidance
-    falls, so that those who waited go first."""
+    falls, so that those who waited go first; time_horizon: seconds avoidance looks ahead
+    (default: ``TIME_HORIZON``, or the time to walk ``AVOID_DISTANCE`` at the crowd's
+    median preferred speed where that is longer)."""
     from . import avoidance
 
     if not agents:
         return []
     n = len(agents)
     speeds = preferred_speeds(library, agents, action)
+    if time_horizon is None:
+        time_horizon = max(TIME_HORIZON, AVOID_DISTANCE / max(float(np.median(speeds)), 1e-3))
     routes = [_Route(a.route) for a in agents]
     radius = np.array([a.radius for a in agents], dtype=np.float32)
     delay = np.array([a.delay for a in agents])
@@ -515,7 +524,11 @@ def _walk_agent(library: Library, a: Agent, p: Plan, seed: int, action: str, gro
 #: down this far rather than walk into them)
 RETIME_LIMIT = 1.3
 RETIME_SLOW = 2.5
-#: ... and pauses (on both feet) only where it would otherwise be this far ahead (s)
+#: ... and pauses (on both feet) only where it would otherwise be this far ahead (s), now
+#: or, played at its slowest, by its next double support (it cannot stop before then: a
+#: fast walk, 13 % of its frames on both feet, went on 0.9 m past where its plan waited,
+#: masculine in the corridor, closest hips 0.33 -> 0.43 m; neutral crossing seed 2 0.46 ->
+#: 0.54 m)
 PAUSE_AHEAD = 0.15
 
 
@@ -523,7 +536,8 @@ def retime_to_plan(motion, path: np.ndarray, marks: np.ndarray, t_at: np.ndarray
                    limit: float = RETIME_LIMIT, slow: float = RETIME_SLOW):
     """The motion played so that its hips pass each point of the planned track when the
     plan does (marks: metres along `path`, t_at: the plan's time there), its playback rate
-    kept within [1/slow, limit] (and pausing where both its feet are planted); it stands
+    kept within [1/slow, limit] (and pausing where both its feet are planted, if it would be
+    ahead of the plan now or by its next double support); it stands
     at its last frame once done. Positions are
     interpolated between frames (planted feet stay planted). Returns a new GeneratedMotion."""
     import dataclasses
@@ -546,6 +560,11 @@ def retime_to_plan(motion, path: np.ndarray, marks: np.ndarray, t_at: np.ndarray
     # to pass stands on both feet); elsewhere it only slows down
     from . import footclean
     both = footclean.planted_mask(pos, ft, motion.primitives).all(axis=1)
+    # the first frame of the next double support after each frame's own (F - 1: none)
+    starts = np.flatnonzero(both & ~np.concatenate([[False], both[:-1]]))
+    nxt = np.searchsorted(starts, np.arange(F), side="right")
+    next_both = (np.where(nxt < len(starts), starts[np.minimum(nxt, len(starts) - 1)], F - 1)
+                 if len(starts) else np.full(F, F - 1))
     for k in range(1, n_out):
         if k * ft >= end_t:      # the plan has ended: what is left of the walk plays on
             tau[k] = min(tau[k - 1] + ft, src_t[-1])        # (not crept through slowly)
@@ -553,7 +572,14 @@ def retime_to_plan(motion, path: np.ndarray, marks: np.ndarray, t_at: np.ndarray
         want_s = np.interp(k * ft, t_at, marks)             # where the plan is now
         want_tau = np.interp(want_s, sigma, src_t)          # when the walk is there
         ahead = (tau[k - 1] + lo) - want_tau      # seconds the walk would be ahead of the plan
-        floor = 0.0 if (ahead > PAUSE_AHEAD and both[min(int(round(tau[k - 1] / ft)), F - 1)]) else lo
+        j = min(int(round(tau[k - 1] / ft)), F - 1)
+        if both[j] and ahead <= PAUSE_AHEAD:
+            # going on, the walk cannot pause before its next double support: would it be
+            # ahead by then, even played at its slowest? then it waits now
+            t_next = k * ft + (src_t[next_both[j]] - tau[k - 1]) * slow
+            s_next = np.interp(t_next, t_at, marks)
+            ahead = src_t[next_both[j]] - np.interp(s_next, sigma, src_t)
+        floor = 0.0 if (ahead > PAUSE_AHEAD and both[j]) else lo
         tau[k] = min(tau[k - 1] + min(max(want_tau - tau[k - 1], floor), hi), src_t[-1])
     # trailing frames where the walk has ended: it stands (drop all but one of them)
     done = np.flatnonzero(tau >= src_t[-1] - 1e-9)
