@@ -284,3 +284,16 @@ def test_a_walk_stops_before_where_its_plan_waits(lib):  # noqa: F811
     ahead = s - np.interp(t, t_at, marks)
     assert waiting.any() and ahead[waiting].max() < 0.2
     assert s[-1] > marks[-1] - 0.3
+
+
+def test_a_disc_edging_sideways_stands_instead():
+    """Slower than SIDESTEP_SPEED and more than SIDESTEP_ANGLE off its preferred way: the
+    disc stands (a walk cannot step aside and back); forwards, or fast, it moves."""
+    pref = np.array([[1.0, 0.0]] * 5)
+    vel = np.array([[0.0, 0.2],      # sideways, slow: stands
+                    [0.05, 0.2],     # 76 degrees off, slow: stands
+                    [0.15, 0.15],    # 45 degrees off: moves
+                    [0.0, 0.5],      # sideways but brisk: moves (a curve a walk can take)
+                    [0.0, 0.0]])     # already still
+    assert ag._edging(vel, pref).tolist() == [True, True, False, False, False]
+    assert not ag._edging(vel, np.zeros((5, 2))).any()    # no preferred way: nothing to edge from

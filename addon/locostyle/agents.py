@@ -4,8 +4,9 @@
 (``dt``): each wants to go along its route at its own speed (pure pursuit of a point a
 little ahead on the route, slowing into its goal), and reciprocal avoidance (ORCA, in C:
 ``locostyle.avoidance``) turns those preferred velocities into velocities that keep every
-pair apart, so agents slow down, wait or side-step for each other. The result is each
-agent's planned ground track over time.
+pair apart, so agents slow down, wait or side-step for each other, as a walker can: never
+backing away (ORCA's forward-only half-plane) and standing rather than edging sideways
+slowly. The result is each agent's planned ground track over time.
 
 ``synthesise_crowd(library, agents, plans)`` then walks every agent along its planned
 track with the style's own steps (``synthesis.generate_motion`` along a path: typical
@@ -69,6 +70,15 @@ MIN_RESPONSIBILITY = 0.1
 #: half-plane, ``avoidance.orca_velocities``): a disc pushed back makes a track no walk
 #: follows (a walk does not step backwards; it waited ahead of its plan, in the others' way)
 FORWARD_ONLY = True
+#: ... and a disc that would only edge sideways, slower than SIDESTEP_SPEED (m/s) at more
+#: than SIDESTEP_ANGLE from where it wants to go, stands instead: a walk cannot step aside
+#: and back (its track cuts the excursion and stays in the other's way: elderly, 0.73 m/s,
+#: in the corridor, closest hips 0.06 -> 0.56 m; the plans keep 0.68-0.70 m)
+SIDESTEP_ANGLE = math.radians(60.0)
+SIDESTEP_SPEED = 0.3
+#: ... for at most this long (s) at a time: then it does edge aside (else two who wait for
+#: each other, or one before a standing agent, wait for ever)
+SIDESTEP_PATIENCE = 2.0
 
 
 @dataclass
@@ -191,6 +201,8 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
     left_of = lengths.copy()
     groups = _groups(agents)
     swap_steps = max(1, int(round(GOAL_SWAP_TIME / dt)))
+    stood = np.zeros(n, dtype=np.int64)        # steps each has stood instead of edging aside
+    patience = int(round(SIDESTEP_PATIENCE / dt))
     for k in range(steps):
         t = k * dt
         pref = np.zeros((n, 2))
@@ -229,6 +241,9 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
                                             max_neighbors=max_neighbors, dt=dt,
                                             forward_only=FORWARD_ONLY)
             vel = np.asarray(vel, dtype=np.float64)
+            edging = _edging(vel, pref)
+            stood = np.where(edging, stood + 1, 0)
+            vel[edging & (stood <= patience)] = 0.0
         else:
             vel = pref
         vel[~moving] = 0.0
@@ -242,6 +257,16 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
                  arrival=None if np.isnan(arrived[i]) else float(arrived[i]),
                  route=np.asarray(agents[route_of[i]].route, dtype=np.float64))
             for i in range(n)]
+
+
+def _edging(vel: np.ndarray, pref: np.ndarray) -> np.ndarray:
+    """(n,) bool: velocities slower than ``SIDESTEP_SPEED`` and more than ``SIDESTEP_ANGLE``
+    away from the preferred ones (a disc edging sideways)."""
+    vn, pn = np.linalg.norm(vel, axis=1), np.linalg.norm(pref, axis=1)
+    ok = (vn > 1e-9) & (pn > 1e-9) & (vn < SIDESTEP_SPEED)
+    cos = np.ones(len(vel))
+    cos[ok] = (vel[ok] * pref[ok]).sum(axis=1) / (vn[ok] * pn[ok])
+    return ok & (cos < math.cos(SIDESTEP_ANGLE))
 
 
 def _groups(agents: Sequence[Agent]) -> List[np.ndarray]:
