@@ -398,3 +398,27 @@ def test_rest_feet_puts_a_raised_heel_down_and_keeps_the_other_foot(lib):
     foot = lambda q: np.linalg.norm(q[-1, rt] - q[-1, ra])
     assert foot(out) == pytest.approx(foot(p), abs=1e-4)
     np.testing.assert_allclose(out[:-12], p[:-12], atol=2e-3)   # the body lowers smoothly
+
+
+def test_a_toe_out_of_reach_goes_as_far_as_the_foot_reaches():
+    """An ankle 12 cm above where its toe should be, with an 11.8 cm foot: toe_to_height
+    leaves the toe where it was (it cannot reach); toe_towards_height turns the foot down
+    as far as it goes, its length and its direction on the ground kept (the last frames of
+    rest_feet: the toe left where it was jumped back up, 1.1 m/s in one frame)."""
+    from locostyle import footclean
+    p = np.zeros((1, 21, 3), np.float32)
+    p[0, sk.FOOT_R] = (0.0, 0.164, 0.0)
+    p[0, sk.TOES_R] = (0.03, 0.12, 0.11)
+    length = np.linalg.norm(p[0, sk.TOES_R] - p[0, sk.FOOT_R])
+    q = p.copy()
+    footclean.toe_to_height(q, 0, sk.FOOT_R, sk.TOES_R, 0.04)
+    assert np.array_equal(q, p)
+    footclean.toe_towards_height(q, 0, sk.FOOT_R, sk.TOES_R, 0.04)
+    assert q[0, sk.TOES_R, 1] == pytest.approx(0.164 - 0.999 * length, abs=1e-5)
+    assert np.linalg.norm(q[0, sk.TOES_R] - q[0, sk.FOOT_R]) == pytest.approx(length, abs=1e-5)
+    d = q[0, sk.TOES_R, [0, 2]]
+    assert d[0] * 0.11 == pytest.approx(d[1] * 0.03, abs=1e-6)      # same way on the ground
+    r = p.copy()
+    footclean.toe_towards_height(r, 0, sk.FOOT_R, sk.TOES_R, 0.1)  # within reach: as before
+    footclean.toe_to_height(p, 0, sk.FOOT_R, sk.TOES_R, 0.1)
+    assert np.array_equal(r, p)

@@ -123,6 +123,16 @@ def toe_to_height(positions: np.ndarray, frame: int, ankle: int, toe: int, heigh
         positions[frame, toe] = t.astype(positions.dtype)
 
 
+def toe_towards_height(positions: np.ndarray, frame: int, ankle: int, toe: int, height: float) -> None:
+    """``toe_to_height``, but where the ankle is too high (or low) for the toe to reach
+    `height`, the toe goes as far towards it as the foot reaches (where the leg cannot
+    bring a trailing heel down at the end of a walk, the toe left where it was jumped back
+    up in the last frames: 1.1 m/s in one frame)."""
+    reach = 0.999 * float(np.linalg.norm(positions[frame, toe] - positions[frame, ankle]))
+    a = float(positions[frame, ankle, 1])
+    toe_to_height(positions, frame, ankle, toe, min(max(float(height), a - reach), a + reach))
+
+
 def pin_targets(positions: np.ndarray, planted: np.ndarray, ankle: int, ramp: int = DEFAULT_RAMP,
                 toe: Optional[int] = None, heel_lift: Optional[float] = None,
                 ground: Optional[Tuple[float, float]] = None) -> Tuple[np.ndarray, np.ndarray]:
@@ -321,9 +331,9 @@ def rest_feet(positions: np.ndarray, frames: int, bone_lengths: Optional[np.ndar
         targets, weights, up, low = pins[side]
         out = pose.leg_ik(out, side, targets, weights, up, low)
         for f in range(f0, F):
-            toe_to_height(out, f, ankle, toe, float(toes[side][f]))
+            toe_towards_height(out, f, ankle, toe, float(toes[side][f]))
     return out
 
 
 __all__ = ["clean_feet", "rest_feet", "turned_to_height", "flatten_toes", "heel_lift_frame", "pin_targets", "planted_mask",
-           "stance_mask", "toe_to_height"]
+           "stance_mask", "toe_to_height", "toe_towards_height"]
