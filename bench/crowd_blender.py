@@ -7,8 +7,8 @@ the .blend in a fresh Blender.
         --library LIB --count 50 --out /tmp/crowd.blend
     blender -b --factory-startup --python-use-system-env --python bench/crowd_blender.py -- \\
         --library LIB --scale 1000 --out /tmp/crowd1000.blend
-(then: ``blender -b /tmp/crowd.blend --python-expr "import bpy"`` is timed by bench/crowd.py's
-caller, or run with --open to time it here in a subprocess)."""
+The opening is timed here, in a fresh Blender run as a subprocess
+(``blender -b --factory-startup OUT --python-expr "import bpy"``)."""
 import argparse
 import json
 import os
