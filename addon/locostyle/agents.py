@@ -369,10 +369,10 @@ def _unhook(path: np.ndarray, t: np.ndarray, speed: Optional[float] = None
             break
         seg = np.diff(path[idx], axis=0)
         head = np.arctan2(seg[:, 0], seg[:, 1])
-        turn = np.abs((np.diff(head) + np.pi) % (2 * np.pi) - np.pi)
+        turn = np.abs(synthesis.wrap_angle(np.diff(head)))
         sharp = np.flatnonzero(turn > TRACK_MAX_TURN)
         if sharp.size == 0 and len(idx) >= 4:   # a U-turn over two corners
-            turn2 = np.abs((head[2:] - head[:-2] + np.pi) % (2 * np.pi) - np.pi)
+            turn2 = np.abs(synthesis.wrap_angle(head[2:] - head[:-2]))
             u = np.flatnonzero(turn2 > TRACK_MAX_REVERSAL)
             if u.size:
                 j = u[np.argmax(turn2[u])]

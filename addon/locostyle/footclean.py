@@ -100,6 +100,14 @@ def flatten_toes(positions: np.ndarray, planted: np.ndarray, ankle: int, toe: in
     return out
 
 
+def leg_lengths(bone_lengths: Optional[np.ndarray], knee: int, ankle: int) -> Tuple[float, float]:
+    """(thigh, shin) lengths (m) for the two-bone leg IK from the skeleton's 20 bone lengths
+    (child 1..20); (0, 0), each frame's own, without them."""
+    if bone_lengths is None:
+        return 0.0, 0.0
+    return float(bone_lengths[knee - 1]), float(bone_lengths[ankle - 1])
+
+
 def turned_to_height(pivot: np.ndarray, point: np.ndarray, height: float) -> Optional[np.ndarray]:
     """`point` turned about `pivot` (their distance and the direction between them on the
     ground kept) to stand at `height`; None where it cannot reach that height."""
@@ -260,8 +268,7 @@ def clean_feet(positions: np.ndarray, frame_time: float, bone_lengths: Optional[
         ground = (float(np.percentile(out[:, ankle, 1], FLOOR_PERCENTILE)),
                   float(np.percentile(out[:, toe, 1], FLOOR_PERCENTILE))) if on_ground else None
         targets, weights = pin_targets(out, planted[:, col], ankle, ramp, toe=toe, ground=ground)
-        up = float(bone_lengths[knee - 1]) if bone_lengths is not None else 0.0
-        low = float(bone_lengths[ankle - 1]) if bone_lengths is not None else 0.0
+        up, low = leg_lengths(bone_lengths, knee, ankle)
         pins[side] = (targets, weights, up, low, ground)
     dropped = np.zeros(out.shape[0], dtype=bool)
     if PELVIS_DROP > 0:
@@ -321,8 +328,7 @@ def rest_feet(positions: np.ndarray, frames: int, bone_lengths: Optional[np.ndar
                     continue
                 targets[f] = ramp[j] * want + (1.0 - ramp[j]) * a
                 toe_y[f] = ramp[j] * t[1] + (1.0 - ramp[j]) * out[f, toe, 1]
-        up = float(bone_lengths[knee - 1]) if bone_lengths is not None else 0.0
-        low = float(bone_lengths[ankle - 1]) if bone_lengths is not None else 0.0
+        up, low = leg_lengths(bone_lengths, knee, ankle)
         pins[side] = (targets.astype(np.float32), weights.astype(np.float32), up, low)
         toes[side] = toe_y
     out = drop_pelvis(out, pins, max_drop)
@@ -336,4 +342,4 @@ def rest_feet(positions: np.ndarray, frames: int, bone_lengths: Optional[np.ndar
 
 
 __all__ = ["clean_feet", "rest_feet", "turned_to_height", "flatten_toes", "heel_lift_frame", "pin_targets", "planted_mask",
-           "stance_mask", "toe_to_height", "toe_towards_height"]
+           "stance_mask", "toe_to_height", "toe_towards_height", "leg_lengths"]

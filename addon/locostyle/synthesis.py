@@ -391,7 +391,7 @@ def straight_indices(library: Library, walk: Sequence[str], rng: np.random.Gener
         new = pos[None] + np.stack([e[:, 0] * c + e[:, 1] * s_, -e[:, 0] * s_ + e[:, 1] * c], 1)
         nh = head + dh[cand]
         lateral = np.abs(new[:, 0] * ahead[1] - new[:, 1] * ahead[0])
-        cost = lateral + np.abs(_wrap(nh - heading)) + STRAIGHT_TURN_WEIGHT * np.abs(dh[cand])
+        cost = lateral + np.abs(wrap_angle(nh - heading)) + STRAIGHT_TURN_WEIGHT * np.abs(dh[cand])
         if speeds is not None:
             v = instance_speeds(library, name, style)[cand]
             cost = cost + SPEED_WEIGHT * np.abs(v - speeds[i]) / max(speeds[i], 0.1)
@@ -626,7 +626,8 @@ class Polyline:
         return d[rows, k], self.cum[k] + t[rows, k]
 
 
-def _wrap(a):
+def wrap_angle(a):
+    """Angles (radians, a number or an array) wrapped into [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
@@ -818,7 +819,7 @@ def generate_motion(library: Library, style: str = NEUTRAL, steps: int = 10, see
                 remaining = len(walk) - i
                 s_goal = poly.length if remaining == 1 else s_done + (poly.length - s_done) / remaining
                 goal, tangent = poly.point(s_goal)
-                cost = np.linalg.norm(ends - goal[None], axis=1) + 0.2 * np.abs(_wrap(heads - tangent))
+                cost = np.linalg.norm(ends - goal[None], axis=1) + 0.2 * np.abs(wrap_angle(heads - tangent))
                 k = int(np.argmin(cost))
             else:
                 k = 0

@@ -116,8 +116,7 @@ def place_on_ground(positions: np.ndarray, frame_time: float, ground: Ground,
         hip, knee, ankle, toe = pose.LEGS[side]
         target = flat[:, ankle].copy()
         target[:, 1] += feet[side].astype(np.float32)
-        up = float(bone_lengths[knee - 1]) if bone_lengths is not None else 0.0
-        low = float(bone_lengths[ankle - 1]) if bone_lengths is not None else 0.0
+        up, low = footclean.leg_lengths(bone_lengths, knee, ankle)
         # where the foot's terrain height is the body's, the leg just moves with the
         # body (exact); the more they differ, the more the IK solves it (fully from 5 mm)
         w = np.clip(np.abs(feet[side] - body) / 0.005, 0.0, 1.0).astype(np.float32)
