@@ -113,6 +113,28 @@ def test_forward_only_stops_where_plain_orca_backs_away():
     assert out[1].tolist() == [np.float32(-1.2), 0.0]
 
 
+def test_forward_keeps_a_second_direction():
+    # alone, wanting (-1, -0.2) but keeping forward (0, 1) as well as the preferred
+    # direction: the nearest velocity with v_z >= 0 is (-1, 0); a zero row keeps only the
+    # preferred velocity's direction
+    pref = [[-1, -0.2], [-1, -0.2]]
+    kw = dict(time_horizon=2.0, forward_only=True, **PLAIN)
+    out = av.orca_velocities([[0, 0], [10, 10]], np.zeros((2, 2)), pref, 0.25, 1.3,
+                             forward=[[0, 1], [0, 0]], **kw)
+    np.testing.assert_allclose(out, [[-1, 0], [-1, -0.2]], atol=1e-6)
+    with pytest.raises(ValueError, match="agent 1: forward direction 0 z is nan"):
+        av.orca_velocities([[0, 0], [10, 10]], np.zeros((2, 2)), pref, 0.25, 1.3,
+                           forward=[[0, 1], [0, np.nan]], **kw)
+    with pytest.raises(ValueError, match="forward"):
+        av.orca_velocities([[0, 0]], [[0, 0]], [[1, 0]], 0.25, 1.3, forward=[[0, 1], [0, 1]], **kw)
+    # two directions each: v_z >= 0 and v_x <= 0 as well as v . pref >= 0
+    out = av.orca_velocities([[0, 0]], [[0, 0]], [[1, -1]], 0.25, 1.3,
+                             forward=[[[0, 1], [-1, 0]]], **kw)
+    np.testing.assert_allclose(out, [[0, 0]], atol=1e-6)
+    with pytest.raises(ValueError, match="K <= 4"):
+        av.orca_velocities([[0, 0]], [[0, 0]], [[1, 0]], 0.25, 1.3, forward=np.zeros((1, 5, 2)), **kw)
+
+
 def test_walker_goes_around_a_static_agent():
     start, goal = [[-3, 0], [0, 0.01]], [[3, 0], [0, 0.01]]
     track = av.simulate(start, goal, 0.25, 1.3, 100, max_speed=[1.3, 0.0])

@@ -81,7 +81,7 @@ def orca_velocities(positions, velocities, preferred, radius: ArrayLike, max_spe
                     max_neighbors: int = MAX_NEIGHBORS, dt: float = DT, *,
                     responsibility: Optional[ArrayLike] = None, search: str = "grid",
                     dense_pass: bool = True, contact_iterations: int = CONTACT_ITERATIONS,
-                    forward_only: bool = False) -> np.ndarray:
+                    forward_only: bool = False, forward: Optional[ArrayLike] = None) -> np.ndarray:
     """New velocities (N, 2) float32 of N agents for one step of ``dt`` (ORCA, see the module doc).
 
     positions, velocities, preferred: (N, 2) arrays, ``(x, z)`` in m and m/s: where the
@@ -97,7 +97,9 @@ def orca_velocities(positions, velocities, preferred, radius: ArrayLike, max_spe
     be met; contact_iterations (0..1000), sweeps of the pass that removes overlaps left at
     the end of the step. ``dense_pass=False, contact_iterations=0`` is plain ORCA (RVO2);
     forward_only, never a velocity against the preferred one (v . preferred >= 0, kept
-    exactly): agents slow down, stop or side-step but do not back away.
+    exactly): agents slow down, stop or side-step but do not back away; forward, None,
+    (N, 2) or (N, K <= 4, 2): with forward_only, more directions each agent keeps
+    (v . forward >= 0 for each as well; zeros: none), such as its route's tangent.
 
     Raises ValueError (shapes, non-finite values, radius <= 0, max_speed < 0, bad
     parameters: the message names the agent and the field) or TypeError (non-numeric input).
@@ -109,6 +111,15 @@ def orca_velocities(positions, velocities, preferred, radius: ArrayLike, max_spe
     rad = _per_agent(radius, "radius", n)
     vmax = _per_agent(max_speed, "max_speed", n)
     resp = None if responsibility is None else _per_agent(responsibility, "responsibility", n)
+    fwd, n_fwd = None, 0
+    if forward is not None:
+        fwd = np.asarray(forward)
+        if fwd.ndim == 2:
+            fwd = fwd[:, None]
+        if fwd.ndim != 3 or not 1 <= fwd.shape[1] <= 4:
+            raise ValueError(f"forward must have shape ({n}, 2) or ({n}, K <= 4, 2), got {fwd.shape}")
+        n_fwd = fwd.shape[1]
+        fwd = _vectors(fwd.reshape(-1, 2), "forward", n * n_fwd)
     if search not in SEARCH:
         raise ValueError(f"search must be one of {sorted(SEARCH)}, got {search!r}")
     max_neighbors = _int(max_neighbors, "max_neighbors", 1, 2**31 - 1)
@@ -117,7 +128,7 @@ def orca_velocities(positions, velocities, preferred, radius: ArrayLike, max_spe
     _native.orca_velocities(pos, vel, pref, rad, vmax, resp, n, _float(time_horizon, "time_horizon"),
                             _float(neighbor_dist, "neighbor_dist"), max_neighbors, _float(dt, "dt"), out,
                             SEARCH[search], int(bool(dense_pass)), contact_iterations,
-                            int(bool(forward_only)))
+                            int(bool(forward_only)), fwd, n_fwd)
     return out
 
 

@@ -43,6 +43,11 @@
  * step, but never back away from where it is going.  Discs pushed backwards make
  * tracks that a walk cannot follow (people waiting for others stop; they do not
  * walk backwards).  The contact pass may still move it back by a few cm.
+ * Where the caller gives `forward` (more directions per agent, for example its
+ * route's tangent or the way it has been walking), v . forward >= 0 is kept for
+ * each as well: a disc pushed off its route comes back to it without walking
+ * back along it, and turns no sharper than a right angle on the spot.  These
+ * half-planes all pass through v = 0, so standing still always meets them.
  *
  * Sharing the avoidance: agent i takes the share w_i / (w_i + w_j) of the
  * velocity change that resolves its conflict with neighbour j (and of a contact
@@ -82,6 +87,7 @@ enum ls_orca_search {
 };
 
 #define LS_ORCA_MAX_CONTACT_ITERATIONS 1000
+#define LS_ORCA_MAX_FORWARD 4
 
 typedef struct ls_orca_params {
     float time_horizon;     /* s, > 0: conflicts sooner than this are avoided */
@@ -92,11 +98,15 @@ typedef struct ls_orca_params {
     int dense_pass;         /* 0 or 1: step 2 above */
     int contact_iterations; /* 0..LS_ORCA_MAX_CONTACT_ITERATIONS: sweeps of step 3 (0: none) */
     int forward_only;       /* 0 or 1: no velocity against the preferred one (see above) */
+    const float *forward;   /* [n, forward_count, 2] or NULL: with forward_only, also
+                             * v . forward >= 0 for each of an agent's directions that is
+                             * not (0, 0) */
+    int forward_count;      /* 0..LS_ORCA_MAX_FORWARD: directions per agent in forward */
 } ls_orca_params;
 
 /* Default parameters for walking people (radius ~0.25 m, ~1.3 m/s):
  * time_horizon 2 s, neighbor_dist 5 m, max_neighbors 10, dt 0.1 s, grid,
- * dense pass on, 4 contact iterations, forward_only off. */
+ * dense pass on, 4 contact iterations, forward_only off, no forward directions. */
 ls_orca_params ls_orca_default_params(void);
 
 /* New velocities (out_vel, [n, 2]) for every agent.  Returns LS_OK, or

@@ -48,6 +48,8 @@ ls_orca_params ls_orca_default_params(void)
     p.dense_pass = 1;
     p.contact_iterations = 4;
     p.forward_only = 0;
+    p.forward = NULL;
+    p.forward_count = 0;
     return p;
 }
 
@@ -308,6 +310,14 @@ static int check_input(const float *pos, const float *vel, const float *pref, co
     }
     if (resp && overlaps(out, 2 * (size_t)n, resp, (size_t)n))
         return ls_error_set(err, LS_ERR_VALUE, "orca: out_vel overlaps responsibility; pass a separate output array");
+    if (p->forward_count < 0 || p->forward_count > LS_ORCA_MAX_FORWARD)
+        return ls_error_set(err, LS_ERR_VALUE, "orca: forward_count is %d; expected 0..%d", p->forward_count,
+                            LS_ORCA_MAX_FORWARD);
+    if (p->forward_count > 0 && !p->forward)
+        return ls_error_set(err, LS_ERR_VALUE, "orca: forward is NULL with forward_count %d", p->forward_count);
+    const int nf = p->forward_count;
+    if (nf && overlaps(out, 2 * (size_t)n, p->forward, 2 * (size_t)nf * (size_t)n))
+        return ls_error_set(err, LS_ERR_VALUE, "orca: out_vel overlaps forward; pass a separate output array");
     static const char *const axis[2] = {"x", "z"};
     for (int i = 0; i < n; i++) {
         for (int c = 0; c < 2; c++) {
@@ -321,6 +331,11 @@ static int check_input(const float *pos, const float *vel, const float *pref, co
                 return ls_error_set(err, LS_ERR_VALUE,
                                     "orca: agent %d: preferred velocity %s is %g; expected a finite number", i,
                                     axis[c], (double)pref[2 * i + c]);
+            for (int f = 0; f < nf; f++)
+                if (!isfinite(p->forward[2 * ((size_t)i * nf + f) + c]))
+                    return ls_error_set(err, LS_ERR_VALUE,
+                                        "orca: agent %d: forward direction %d %s is %g; expected a finite number",
+                                        i, f, axis[c], (double)p->forward[2 * ((size_t)i * nf + f) + c]);
         }
         if (!(isfinite(radius[i]) && radius[i] > 0))
             return ls_error_set(err, LS_ERR_VALUE, "orca: agent %d: radius is %g; expected a finite value > 0", i,
@@ -371,6 +386,16 @@ static int agent_velocity(const orca_ws *w, int i, const float *vel, const float
         L[0].dz = -ox / pl;
         n_hard = 1;
         L++;
+        for (int f = 0; f < p->forward_count; f++) { /* and the caller's: v . forward_f >= 0 */
+            const float *d = p->forward + 2 * ((size_t)i * p->forward_count + f);
+            double fl = sqrt((double)d[0] * d[0] + (double)d[1] * d[1]);
+            if (!(fl > 0.0)) continue;
+            L[0].px = L[0].pz = 0.0;
+            L[0].dx = d[1] / fl;
+            L[0].dz = -d[0] / fl;
+            n_hard++;
+            L++;
+        }
     }
     for (int a = 0; a < n_nb; a++) {
         int j = w->nb[a].idx;
@@ -583,7 +608,7 @@ int ls_orca_velocities(const float *pos, const float *vel, const float *pref, co
     size_t s_start = grid ? align16((n_buckets + 1) * sizeof(int)) : 0;
     size_t s_order = grid ? align16((size_t)n * sizeof(int)) : 0;
     size_t s_nb = align16(kk * sizeof(orca_nb));
-    size_t s_lines = align16((kk + 1) * sizeof(orca_line)); /* + the forward-only line */
+    size_t s_lines = align16((kk + 1 + LS_ORCA_MAX_FORWARD) * sizeof(orca_line)); /* + forward-only lines */
     size_t s_stuck = align16((size_t)n);
     int contact = p->contact_iterations > 0 && n > 1;
     size_t s_pred = contact ? align16(2 * (size_t)n * sizeof(double)) : 0;

@@ -430,6 +430,24 @@ static void test_orca_bad_input(void)
     q = p; q.forward_only = 2;
     CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, N, &q, out, &err) == LS_ERR_VALUE);
     CHECK(msg_has(&err, "forward_only is 2; expected 0 or 1", NULL));
+    float bad_fwd[4 * N]; /* room for two directions each */
+    for (int i = 0; i < 4 * N; i++) bad_fwd[i] = 1.0f;
+    bad_fwd[3] = NAN;
+    q = p; q.forward_only = 1; q.forward = bad_fwd; q.forward_count = 1;
+    CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, N, &q, out, &err) == LS_ERR_VALUE);
+    CHECK(msg_has(&err, "agent 1: forward direction 0 z is nan", NULL));
+    q.forward_count = 2; /* agent 0's second direction now */
+    CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, N, &q, out, &err) == LS_ERR_VALUE);
+    CHECK(msg_has(&err, "agent 0: forward direction 1 z is nan", NULL));
+    q.forward_count = LS_ORCA_MAX_FORWARD + 1;
+    CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, N, &q, out, &err) == LS_ERR_VALUE);
+    CHECK(msg_has(&err, "forward_count is 5; expected 0..4", NULL));
+    q.forward_count = 1; q.forward = NULL;
+    CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, N, &q, out, &err) == LS_ERR_VALUE);
+    CHECK(msg_has(&err, "forward is NULL with forward_count 1", NULL));
+    q.forward = out; q.forward_count = 1;
+    CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, N, &q, out, &err) == LS_ERR_VALUE);
+    CHECK(msg_has(&err, "out_vel overlaps forward", NULL));
     /* NULL err is fine */
     CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, resp, -1, &p, out, NULL) == LS_ERR_VALUE);
 }
@@ -522,6 +540,51 @@ static void test_orca_forward_only(void)
     CHECK(backs > 0); /* the scenes are dense enough for plain ORCA to back away */
 }
 
+/* forward: a second direction kept by forward_only.  One agent alone wants (-1, -0.2)
+ * but keeps forward (0, 1): the nearest velocity with v_z >= 0 and v . pref >= 0 is
+ * (-1, 0) (hand-computed); with a forward of (0, 0) only pref's half-plane is kept, so
+ * pref is taken.  Over random scenes with random forward directions no velocity points
+ * against its forward or its pref (before the contact pass). */
+static void test_orca_forward_direction(void)
+{
+    ls_orca_params p = plain_params(2.0f);
+    ls_error err = {0};
+    p.forward_only = 1;
+    float pos[4] = {0, 0, 10, 10}, vel[4] = {0}, pref[4] = {-1, -0.2f, -1, -0.2f};
+    float rad[2] = {0.25f, 0.25f}, vmax[2] = {1.3f, 1.3f}, out[4], fwd[4] = {0, 1, 0, 0};
+    p.forward = fwd;
+    p.forward_count = 1;
+    CHECK(ls_orca_velocities(pos, vel, pref, rad, vmax, NULL, 2, &p, out, &err) == LS_OK);
+    CHECK(fabsf(out[0] + 1.0f) < 1e-6f && fabsf(out[1]) < 1e-6f);
+    CHECK(out[2] == -1.0f && out[3] == -0.2f);
+    enum { N = 60 };
+    float P[2 * N], V[2 * N], Q[2 * N], F[2 * N], R[N], M[N], O[2 * N];
+    int against = 0;
+    for (int trial = 0; trial < 20; trial++) {
+        for (int i = 0; i < N; i++) {
+            P[2 * i] = (float)(6 * crowd_uniform()); P[2 * i + 1] = (float)(6 * crowd_uniform());
+            double a = 6.283185307179586 * crowd_uniform(), b = a + 3.0 * (crowd_uniform() - 0.5);
+            Q[2 * i] = (float)(1.3 * cos(a)); Q[2 * i + 1] = (float)(1.3 * sin(a));
+            F[2 * i] = (float)cos(b); F[2 * i + 1] = (float)sin(b);
+            V[2 * i] = Q[2 * i]; V[2 * i + 1] = Q[2 * i + 1];
+            R[i] = 0.25f; M[i] = 1.5f;
+        }
+        for (int given = 0; given < 2; given++) {
+            p.forward = given ? F : NULL;
+            p.forward_count = given;
+            CHECK(ls_orca_velocities(P, V, Q, R, M, NULL, N, &p, O, &err) == LS_OK);
+            for (int i = 0; i < N; i++) {
+                double dot = (double)O[2 * i] * F[2 * i] + (double)O[2 * i + 1] * F[2 * i + 1];
+                double dot_pref = (double)O[2 * i] * Q[2 * i] + (double)O[2 * i + 1] * Q[2 * i + 1];
+                CHECK(dot_pref >= -1e-5);
+                if (given) CHECK(dot >= -1e-5);
+                else against += dot < -1e-3;
+            }
+        }
+    }
+    CHECK(against > 0); /* without it, only pref's direction is kept, not F's */
+}
+
 static void test_orca_crossing_crowds(void)
 {
     static float pos[2 * 200], goal[2 * 200];
@@ -570,5 +633,6 @@ void tests_crowd(void)
     LS_TEST(test_orca_grid_equals_all_pairs);
     LS_TEST(test_orca_bad_input);
     LS_TEST(test_orca_forward_only);
+    LS_TEST(test_orca_forward_direction);
     LS_TEST(test_orca_crossing_crowds);
 }
