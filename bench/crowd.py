@@ -151,6 +151,8 @@ def main(argv=None) -> int:
     ap.add_argument("--own-goals", action="store_true",
                     help="every agent keeps its own goal (no groups sharing their goals)")
     ap.add_argument("--seed", type=int, default=0, help="the scene's seed (corridor, crossing)")
+    ap.add_argument("--replans", type=int, default=ag.REPLANS,
+                    help="re-plans where walks still come too close (agents.walk_crowd)")
     ap.add_argument("--out", default=None, help="write the walks as BVH here")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
@@ -181,14 +183,11 @@ def main(argv=None) -> int:
             a.style = args.style
             if args.own_goals:
                 a.group = None
-        t0 = time.perf_counter()
-        plans = ag.plan_crowd(agents, lib, avoid=not args.no_avoid)
-        t1 = time.perf_counter()
-        motions = ag.synthesise_crowd(lib, agents, plans)
-        t2 = time.perf_counter()
+        stats = {}
+        plans, motions = ag.walk_crowd(lib, agents, avoid=not args.no_avoid, stats=stats,
+                                       replans=args.replans)
         res.update(judge(lib, agents, motions, plans))
-        res.update(plan_s=t1 - t0, synthesis_s=t2 - t1,
-                   peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+        res.update(stats, peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
         if args.out:
             out = Path(args.out)
             out.mkdir(parents=True, exist_ok=True)

@@ -297,3 +297,91 @@ def test_a_disc_edging_sideways_stands_instead():
                     [0.0, 0.0]])     # already still
     assert ag._edging(vel, pref).tolist() == [True, True, False, False, False]
     assert not ag._edging(vel, np.zeros((5, 2))).any()    # no preferred way: nothing to edge from
+
+
+def crossing(n_per_stream=10, length=16.0, seed=0, speed=0.75):
+    """Four streams at right angles, two lanes each on the right of their way (as
+    bench/crowd.py's crossing scene)."""
+    import math
+    rng = np.random.default_rng(seed)
+    out, half, rows = [], length / 2, (n_per_stream + 1) // 2
+    for d in range(4):
+        fwd = np.array([math.sin(d * math.pi / 2), math.cos(d * math.pi / 2)])
+        side = np.array([fwd[1], -fwd[0]])
+        for i in range(n_per_stream):
+            lane, row = 0.8 + (i % 2) * 1.0 + rng.uniform(-0.1, 0.1), i // 2
+            out.append(ag.Agent(route=np.array([-fwd * (half + row) + side * lane,
+                                                fwd * (half + rows - 1 - row) + side * lane]),
+                                group=d, speed=speed))
+    return out
+
+
+def test_planned_discs_never_walk_back_along_their_routes(monkeypatch):
+    """With FORWARD_TANGENT a disc keeps v . (route tangent) >= 0 as well as v . pref >= 0
+    while it heads on along its route: in a slow 4 x 10 crossing no planned step goes back
+    along the route by more than the contact pass's few mm; without it one does (15 mm in
+    a step of 0.1 s)."""
+    def worst_step_back():
+        plans = ag.plan_crowd(crossing())
+        worst = 0.0
+        for p in plans:
+            r = p.route
+            way = (r[-1] - r[0]) / np.linalg.norm(r[-1] - r[0])
+            step = np.diff(p.positions, axis=0) @ way
+            far = np.linalg.norm(p.positions[1:] - r[-1], axis=1) > 1.5
+            worst = min(worst, float(step[far].min()))
+            assert p.arrival is not None
+        return worst
+    assert worst_step_back() > -0.005
+    monkeypatch.setattr(ag, "FORWARD_TANGENT", False)
+    assert worst_step_back() < -0.01
+
+
+def test_route_tangent_follows_the_agent():
+    r = ag._Route(np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0]]))
+    r.aim(np.array([1.0, 0.3]), 1.0)
+    np.testing.assert_allclose(r.tangent(), [1, 0], atol=1e-9)
+    r.aim(np.array([4.2, 2.0]), 1.0)
+    np.testing.assert_allclose(r.tangent(), [0, 1], atol=1e-9)
+    r.aim(np.array([4.0, 4.0]), 1.0)
+    assert r.tangent().tolist() == [0.0, 0.0]
+
+
+def test_walks_still_too_close_are_planned_again_with_larger_discs(lib, monkeypatch):  # noqa: F811
+    """walk_crowd: with a minimum distance no walk can keep (1.5 m), it plans again with
+    the discs of the agents concerned REPLAN_GROWTH larger, up to `replans` times, walks
+    again only agents whose plans changed, and returns the round whose closest pair kept
+    the most distance; without re-plans it plans once."""
+    agents = head_on(n_per_side=2)
+    radii, walked = [], []
+    real_plan, real_walk = ag.plan_crowd, ag._walk_agent
+
+    def plan_spy(crowd, *a, **kw):
+        radii.append([c.radius for c in crowd])
+        return real_plan(crowd, *a, **kw)
+
+    def walk_spy(library, agent, *a, **kw):
+        walked.append(agent)
+        return real_walk(library, agent, *a, **kw)
+    monkeypatch.setattr(ag, "plan_crowd", plan_spy)
+    monkeypatch.setattr(ag, "_walk_agent", walk_spy)
+    stats = {}
+    plans, motions = ag.walk_crowd(lib, agents, min_distance=1.5, replans=2, stats=stats)
+    assert stats["replans"] == 2 and len(radii) == 3
+    assert radii[0] == [ag.AGENT_RADIUS] * 4
+    assert all(r > ag.AGENT_RADIUS for r in radii[1])          # all four came within 1.5 m
+    assert np.allclose(radii[2], ag.AGENT_RADIUS + 2 * ag.REPLAN_GROWTH)
+    assert len(motions) == 4 and all(g.n_frames > 0 for g in motions)
+    assert stats["plan_s"] > 0 and stats["synthesis_s"] > 0
+    radii.clear()
+    ag.walk_crowd(lib, agents, min_distance=1.5, replans=0)
+    assert len(radii) == 1
+    # 5 m apart, too close for 5.5 m, but out of each other's sight: larger discs change
+    # no plan, so the second round walks nobody again (and the plans are that close
+    # themselves, so no walk is drawn again either)
+    apart = [ag.Agent(route=np.array([[0.0, 0.0], [0.0, 4.0]])),
+             ag.Agent(route=np.array([[5.0, 0.0], [5.0, 4.0]]))]
+    walked.clear()
+    radii.clear()
+    ag.walk_crowd(lib, apart, min_distance=5.5, replans=1)
+    assert len(radii) == 2 and len(walked) == 2

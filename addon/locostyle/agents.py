@@ -5,8 +5,9 @@
 little ahead on the route, slowing into its goal), and reciprocal avoidance (ORCA, in C:
 ``locostyle.avoidance``) turns those preferred velocities into velocities that keep every
 pair apart, so agents slow down, wait or side-step for each other, as a walker can: never
-backing away (ORCA's forward-only half-plane) and standing rather than edging sideways
-slowly. The result is each agent's planned ground track over time.
+backing away, nor back along the route (ORCA's forward-only half-planes), and standing
+rather than edging sideways slowly. The result is each agent's planned ground track over
+time.
 
 ``synthesise_crowd(library, agents, plans)`` then walks every agent along its planned
 track with the style's own steps (``synthesis.generate_motion`` along a path: typical
@@ -15,10 +16,16 @@ from the plan, so it passes each point of its track about when the plan does; th
 ``timing`` step retimes the result to the plan within what looks natural (see
 ``retime_to_plan``). ``closest_approach`` measures what the artist gets: the smallest
 distance between any two agents' hips over time.
+
+``walk_crowd(library, agents)`` does both, and checks the walks: where two still come
+closer than ``MIN_DISTANCE`` after their walks were drawn again, it plans once more with
+those agents' discs larger and walks again those whose plans changed.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+import time
 from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
@@ -70,6 +77,14 @@ MIN_RESPONSIBILITY = 0.1
 #: half-plane, ``avoidance.orca_velocities``): a disc pushed back makes a track no walk
 #: follows (a walk does not step backwards; it waited ahead of its plan, in the others' way)
 FORWARD_ONLY = True
+#: ... nor against its route's tangent while it heads on along the route (a second
+#: forward-only half-plane): a disc pushed far off its route otherwise comes back to it
+#: diagonally backwards, a hook the walk cuts into the others' way (exhausted, crossing
+#: seed 1: closest hips 0.30 -> 0.50 m); an agent that has stood for SIDESTEP_PATIENCE
+#: (slower than STILL_SPEED) is freed of it until it moves again (neutral crossing seed 6:
+#: one stood 6 s, 1.55 x its free walking time to come within 2 m of its goal)
+FORWARD_TANGENT = True
+STILL_SPEED = 0.1
 #: ... and a disc that would only edge sideways, slower than SIDESTEP_SPEED (m/s) at more
 #: than SIDESTEP_ANGLE from where it wants to go, stands instead: a walk cannot step aside
 #: and back (its track cuts the excursion and stays in the other's way: elderly, 0.73 m/s,
@@ -163,6 +178,15 @@ class _Route:
             return self.goal, float(np.linalg.norm(self.goal - q))
         return np.array(self.path.point(at + lookahead)), float(along)
 
+    def tangent(self, span: float = 0.5) -> np.ndarray:
+        """The route's unit direction at the nearest point found by the last ``aim`` (over
+        `span` metres ahead of it), (0, 0) at the goal."""
+        at = self.idx * self.path.ds
+        a = np.array(self.path.point(at))
+        d = np.array(self.path.point(min(at + span, self.length))) - a
+        n = float(np.linalg.norm(d))
+        return d / n if n > 1e-9 else np.zeros(2)
+
 
 def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid: bool = True,
                dt: float = PLAN_DT, max_time: Optional[float] = None, action: str = "walk",
@@ -202,10 +226,12 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
     groups = _groups(agents)
     swap_steps = max(1, int(round(GOAL_SWAP_TIME / dt)))
     stood = np.zeros(n, dtype=np.int64)        # steps each has stood instead of edging aside
+    still = np.zeros(n, dtype=np.int64)        # steps each has (nearly) stood, for any reason
     patience = int(round(SIDESTEP_PATIENCE / dt))
     for k in range(steps):
         t = k * dt
         pref = np.zeros((n, 2))
+        forward = np.zeros((n, 2))           # a second direction each keeps (FORWARD_ONLY)
         moving = (t >= delay) & np.isnan(arrived)
         if groups and k % swap_steps == 0:
             _trade_routes(groups, moving, pos, routes, route_of)
@@ -226,6 +252,9 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
             if dist > 1e-9:
                 v = min(speeds[i], left / ARRIVE_TIME + 0.2)
                 pref[i] = d / dist * v
+                tangent = routes[route_of[i]].tangent()
+                if left > PLAN_LOOKAHEAD and float(tangent @ d) > 0.0 and still[i] <= patience:
+                    forward[i] = tangent
         moving = (t >= delay) & np.isnan(arrived)
         max_speed = np.where(moving, 1.15 * speeds, 0.0).astype(np.float32)
         if avoid and n > 1:
@@ -239,7 +268,8 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
                                             time_horizon=time_horizon,
                                             neighbor_dist=neighbor_dist,
                                             max_neighbors=max_neighbors, dt=dt,
-                                            forward_only=FORWARD_ONLY)
+                                            forward_only=FORWARD_ONLY,
+                                            forward=forward if FORWARD_TANGENT else None)
             vel = np.asarray(vel, dtype=np.float64)
             edging = _edging(vel, pref)
             stood = np.where(edging, stood + 1, 0)
@@ -247,6 +277,7 @@ def plan_crowd(agents: Sequence[Agent], library: Optional[Library] = None, avoid
         else:
             vel = pref
         vel[~moving] = 0.0
+        still = np.where(np.linalg.norm(vel, axis=1) < STILL_SPEED, still + 1, 0)
         pos = pos + vel * dt
         track.append(pos.copy())
         if not np.isnan(arrived).any() and t > delay.max():
@@ -400,19 +431,83 @@ REDRAW_ROUNDS = 3
 
 def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[Plan],
                      seed: int = 0, action: str = "walk", ground=None,
-                     min_distance: Optional[float] = MIN_DISTANCE
-                     ) -> List["synthesis.GeneratedMotion"]:
+                     min_distance: Optional[float] = MIN_DISTANCE,
+                     keep: Optional[dict] = None) -> List["synthesis.GeneratedMotion"]:
     """Each agent walked along its planned track (see the module doc), on `ground` (a
     terrain ``f(x, z) -> y``) when given; motion k starts at ``agents[k].delay``. With
     `min_distance` (m; None: off) the walks of agents that come closer than that are
-    drawn again (``separate_walks``)."""
+    drawn again (``separate_walks``). keep: {k: motion} walks already made for these plans
+    (not walked again)."""
     strides = {a.style: crowd_strides(library, a.style, action) for a in agents}
     walk = lambda k, s: _walk_agent(library, agents[k], plans[k], s, action, ground,  # noqa: E731
                                     strides[agents[k].style])
-    out = [walk(k, seed + 7919 * k) for k in range(len(agents))]
+    keep = keep or {}
+    out = [keep[k] if k in keep else walk(k, seed + 7919 * k) for k in range(len(agents))]
     if min_distance is not None and len(out) > 1:
         out = separate_walks(agents, out, walk, seed, float(min_distance), plans=plans)
     return out
+
+
+#: where walks still come closer than MIN_DISTANCE after their redraws, the crowd is planned
+#: again with those agents' discs REPLAN_GROWTH (m) larger, up to REPLANS times, and the
+#: agents whose plans changed are walked again; the closest-kept result is returned (a walk
+#: cannot follow every plan: where it cut a planned sidestep it stood in another's way)
+REPLANS = 2
+REPLAN_GROWTH = 0.1
+
+
+def walk_crowd(library: Library, agents: Sequence[Agent], avoid: bool = True, seed: int = 0,
+               action: str = "walk", ground=None, min_distance: Optional[float] = MIN_DISTANCE,
+               replans: int = REPLANS, stats: Optional[dict] = None,
+               **plan_options) -> Tuple[List[Plan], List]:
+    """(plans, motions) of a crowd: ``plan_crowd`` then ``synthesise_crowd``; where walks
+    still come closer than `min_distance`, planned again with the discs of the agents
+    concerned ``REPLAN_GROWTH`` larger (up to `replans` times; only agents whose plans
+    changed are walked again) and the result whose closest two agents keep the most
+    distance is returned. plan_options go to ``plan_crowd``; stats, a dict, gets the
+    seconds spent planning and walking and the number of re-plans."""
+    stats = {} if stats is None else stats
+    stats.update(plan_s=0.0, synthesis_s=0.0, replans=0)
+    crowd = list(agents)
+    best = None
+    plans, motions = None, None
+    for r in range(max(0, int(replans)) + 1):
+        stats["replans"] = r
+        t0 = time.perf_counter()
+        new_plans = plan_crowd(crowd, library, avoid=avoid, action=action, **plan_options)
+        t1 = time.perf_counter()
+        stats["plan_s"] += t1 - t0
+        keep = {} if plans is None else {k: motions[k] for k, (a, b) in enumerate(zip(plans, new_plans))
+                                         if _same_plan(a, b)}
+        plans = new_plans
+        motions = synthesise_crowd(library, agents, plans, seed=seed, action=action, ground=ground,
+                                   min_distance=min_distance, keep=keep)
+        stats["synthesis_s"] += time.perf_counter() - t1
+        if min_distance is None or not avoid or len(agents) < 2:
+            return plans, motions
+        close = _too_close(agents, motions, float(min_distance))
+        closest = closest_approach([(g.positions, g.frame_time, a.delay)
+                                    for a, g in zip(agents, motions)])[0] if close.size else math.inf
+        if best is None or closest > best[0]:
+            best = (closest, plans, motions)
+        if close.size == 0:
+            break
+        crowd = [dataclasses.replace(a, radius=a.radius + REPLAN_GROWTH) if k in set(close.tolist())
+                 else a for k, a in enumerate(crowd)]
+    return best[1], best[2]
+
+
+def _same_plan(a: Plan, b: Plan, tolerance: float = 1e-3) -> bool:
+    return (a.positions.shape == b.positions.shape and a.arrival == b.arrival and
+            bool(np.abs(a.positions - b.positions).max() <= tolerance))
+
+
+def _too_close(agents: Sequence[Agent], motions, min_distance: float) -> np.ndarray:
+    """Indices of the agents whose hips come closer than min_distance to another's."""
+    hips, _ = _hips_tracks(agents, motions)
+    lo, hi = hips.min(axis=1), hips.max(axis=1)
+    return np.array([k for k in range(len(agents))
+                     if _clearance(k, hips[k], hips, lo, hi, min_distance)[0] > 0], dtype=np.int64)
 
 
 #: steps drawn per primitive for a crowd's one estimate of a style's strides (a walk alone
@@ -458,6 +553,19 @@ def _shortfall(d: np.ndarray, min_distance: float) -> Tuple[int, float]:
     return int((d < min_distance).sum()), float(max(0.0, min_distance - d.min()))
 
 
+def _clearance(k: int, h: np.ndarray, tracks: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+               min_distance: float) -> Tuple[int, float]:
+    """``_shortfall`` of track h (F, 2) (agent k's) against the other tracks (n, F, 2),
+    whose bounding boxes are lo, hi (n, 2): only those whose boxes come near are measured."""
+    a, b = h.min(axis=0) - min_distance, h.max(axis=0) + min_distance
+    near = np.flatnonzero(np.all(lo <= b, axis=1) & np.all(hi >= a, axis=1))
+    near = near[near != k]
+    if near.size == 0:
+        return 0, 0.0
+    d = np.linalg.norm(tracks[near] - h[None], axis=2).min(axis=0)
+    return _shortfall(d, min_distance)
+
+
 def separate_walks(agents: Sequence[Agent], motions: List, walk, seed: int,
                    min_distance: float = MIN_DISTANCE, redraws: int = REDRAWS,
                    rounds: int = REDRAW_ROUNDS, plans: Optional[Sequence[Plan]] = None,
@@ -478,13 +586,7 @@ def separate_walks(agents: Sequence[Agent], motions: List, walk, seed: int,
     lo, hi = hips.min(axis=1), hips.max(axis=1)
 
     def clearance(k, h, tracks=hips, lo=lo, hi=hi):
-        a, b = h.min(axis=0) - min_distance, h.max(axis=0) + min_distance
-        near = np.flatnonzero(np.all(lo <= b, axis=1) & np.all(hi >= a, axis=1))
-        near = near[near != k]
-        if near.size == 0:
-            return 0, 0.0
-        d = np.linalg.norm(tracks[near] - h[None], axis=2).min(axis=0)
-        return _shortfall(d, min_distance)
+        return _clearance(k, h, tracks, lo, hi, min_distance)
 
     tight = np.zeros(n, bool)
     if plans is not None:
@@ -565,7 +667,6 @@ def retime_to_plan(motion, path: np.ndarray, marks: np.ndarray, t_at: np.ndarray
     ahead of the plan now or by its next double support); it stands
     at its last frame once done. Positions are
     interpolated between frames (planted feet stay planted). Returns a new GeneratedMotion."""
-    import dataclasses
 
     pos = np.asarray(motion.positions)
     ft = motion.frame_time
@@ -639,7 +740,7 @@ def closest_approach(motions: Sequence[Tuple[np.ndarray, float, float]]) -> Tupl
     return float(best.min()), best
 
 
-__all__ = ["Agent", "Plan", "plan_crowd", "synthesise_crowd", "closest_approach",
+__all__ = ["Agent", "Plan", "plan_crowd", "synthesise_crowd", "walk_crowd", "closest_approach",
            "preferred_speeds"]
 
 

@@ -636,9 +636,8 @@ def plan_along_paths(source: MotionSource, paths, styles, speeds, settings: Crow
                       radius=float(settings.radius), style_changes=list(settings.style_changes),
                       group=g)
              for p, st, sp, g in zip(paths, styles, speeds, groups)]
-    plans = ag.plan_crowd(crowd, lib, action=source.action)
-    motions = ag.synthesise_crowd(lib, crowd, plans, seed=settings.seed, action=source.action,
-                                  ground=source.ground)
+    plans, motions = ag.walk_crowd(lib, crowd, seed=settings.seed, action=source.action,
+                                   ground=source.ground)
     return ([(np.asarray(g.positions, dtype=np.float32), float(g.frame_time)) for g in motions],
             [p.route if p.route is not None else a.route for a, p in zip(crowd, plans)])
 
