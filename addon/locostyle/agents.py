@@ -454,6 +454,11 @@ def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[
 #: cannot follow every plan: where it cut a planned sidestep it stood in another's way)
 REPLANS = 2
 REPLAN_GROWTH = 0.1
+#: ... already where walks come closer than min_distance + REPLAN_MARGIN (m): a margin for
+#: the walks of other libraries (the 22 of 84 scenes that kept 0.45-0.47 m: 0.458-0.57 m)
+REPLAN_MARGIN = 0.03
+#: a re-planned agent whose plan moved nowhere more than this (m) keeps its walk
+SAME_PLAN = 1e-3
 
 
 def walk_crowd(library: Library, agents: Sequence[Agent], avoid: bool = True, seed: int = 0,
@@ -461,13 +466,14 @@ def walk_crowd(library: Library, agents: Sequence[Agent], avoid: bool = True, se
                replans: int = REPLANS, stats: Optional[dict] = None,
                **plan_options) -> Tuple[List[Plan], List]:
     """(plans, motions) of a crowd: ``plan_crowd`` then ``synthesise_crowd``; where walks
-    still come closer than `min_distance`, planned again with the discs of the agents
-    concerned ``REPLAN_GROWTH`` larger (up to `replans` times; only agents whose plans
-    changed are walked again) and the result whose closest two agents keep the most
-    distance is returned. plan_options go to ``plan_crowd``; stats, a dict, gets the
-    seconds spent planning and walking and the number of re-plans."""
+    still come closer than `min_distance` (+ ``REPLAN_MARGIN``), planned again with the
+    discs of the agents concerned ``REPLAN_GROWTH`` larger (up to `replans` times; only
+    agents whose plans changed are walked again), and the result whose closest two agents
+    keep the most distance is returned. plan_options go to ``plan_crowd``; stats, a dict,
+    gets the seconds spent planning and walking, the number of re-plans, and per round the
+    agents walked and the closest two agents' distance (None: none too close)."""
     stats = {} if stats is None else stats
-    stats.update(plan_s=0.0, synthesis_s=0.0, replans=0)
+    stats.update(plan_s=0.0, synthesis_s=0.0, replans=0, walked=[], closest=[])
     crowd = list(agents)
     best = None
     plans, motions = None, None
@@ -480,26 +486,36 @@ def walk_crowd(library: Library, agents: Sequence[Agent], avoid: bool = True, se
         keep = {} if plans is None else {k: motions[k] for k, (a, b) in enumerate(zip(plans, new_plans))
                                          if _same_plan(a, b)}
         plans = new_plans
+        stats["walked"].append(len(agents) - len(keep))
         motions = synthesise_crowd(library, agents, plans, seed=seed, action=action, ground=ground,
                                    min_distance=min_distance, keep=keep)
         stats["synthesis_s"] += time.perf_counter() - t1
         if min_distance is None or not avoid or len(agents) < 2:
             return plans, motions
-        close = _too_close(agents, motions, float(min_distance))
+        close = _too_close(agents, motions, float(min_distance) + REPLAN_MARGIN)
         closest = closest_approach([(g.positions, g.frame_time, a.delay)
                                     for a, g in zip(agents, motions)])[0] if close.size else math.inf
+        stats["closest"].append(closest if close.size else None)
         if best is None or closest > best[0]:
             best = (closest, plans, motions)
         if close.size == 0:
             break
-        crowd = [dataclasses.replace(a, radius=a.radius + REPLAN_GROWTH) if k in set(close.tolist())
-                 else a for k, a in enumerate(crowd)]
+        grown = set(close.tolist())
+        crowd = [dataclasses.replace(a, radius=a.radius + REPLAN_GROWTH) if k in grown else a
+                 for k, a in enumerate(crowd)]
     return best[1], best[2]
 
 
-def _same_plan(a: Plan, b: Plan, tolerance: float = 1e-3) -> bool:
-    return (a.positions.shape == b.positions.shape and a.arrival == b.arrival and
-            bool(np.abs(a.positions - b.positions).max() <= tolerance))
+def _same_plan(a: Plan, b: Plan, tolerance: float = SAME_PLAN) -> bool:
+    """Whether two plans of one agent agree within `tolerance` (m) at every time (a plan
+    that ends sooner stands at its last point)."""
+    if a.arrival != b.arrival:
+        return False
+    T = min(len(a.positions), len(b.positions))
+    if T == 0 or np.abs(a.positions[:T] - b.positions[:T]).max() > tolerance:
+        return False
+    return all(np.abs(p.positions[T:] - p.positions[T - 1]).max(initial=0.0) <= tolerance
+               for p in (a, b))
 
 
 def _too_close(agents: Sequence[Agent], motions, min_distance: float) -> np.ndarray:
