@@ -385,3 +385,20 @@ def test_walks_still_too_close_are_planned_again_with_larger_discs(lib, monkeypa
     radii.clear()
     ag.walk_crowd(lib, apart, min_distance=5.5, replans=1)
     assert len(radii) == 2 and len(walked) == 2
+
+
+def test_a_plan_that_ends_sooner_but_agrees_is_the_same_plan():
+    """walk_crowd keeps the walk of an agent whose re-plan agrees with its plan: a plan
+    that ends sooner stands at its last point; a move of more than SAME_PLAN does not."""
+    walk = np.stack([np.linspace(0, 3, 31), np.zeros(31)], axis=1)
+    a = ag.Plan(times=np.arange(31) * 0.1, positions=walk, arrival=2.0)
+    longer = np.concatenate([walk, np.repeat(walk[-1:], 10, axis=0)])
+    b = ag.Plan(times=np.arange(41) * 0.1, positions=longer, arrival=2.0)
+    assert ag._same_plan(a, b) and ag._same_plan(b, a)
+    moved = longer.copy()
+    moved[35, 1] += 0.01
+    assert not ag._same_plan(a, ag.Plan(times=b.times, positions=moved, arrival=2.0))
+    nudged = walk.copy()
+    nudged[10, 0] += 0.5 * ag.SAME_PLAN
+    assert ag._same_plan(a, ag.Plan(times=a.times, positions=nudged, arrival=2.0))
+    assert not ag._same_plan(a, ag.Plan(times=a.times, positions=walk, arrival=2.1))
