@@ -8,17 +8,22 @@ Run by demo/main.py inside a headless Blender::
 What it does, with the core (``locostyle.synthesis``) and the add-on's Blender layer
 (``locostyle.blender.rig`` / ``crowd``):
 
-1. one walk per character along its own lane of a gently curving path
+1. every character gets its own lane of a gently curving path (styles assigned lane by
+   lane, rows 1.6 m apart) and the crowd is planned and walked together
+   (``agents.walk_crowd``: reciprocal avoidance, each walk along its planned track at its
+   style's own speed, so a fast row does not walk through a slow one); with
+   ``--no-avoid`` each walks its lane alone
    (``synthesis.generate_motion(..., path=lane, consistent=True)``: root velocities made
-   consistent with each step's stride and duration, which keeps the styles' speeds: on the
-   demo library old 0.82, proud 1.38, tired 0.74 m/s against 0.69, 1.46, 0.65 in their
-   examples, where the raw velocities give 1.37, 1.32, 1.30), styles assigned lane by lane;
+   consistent with each step's stride and duration, which keeps the styles' speeds);
 2. a position-driven character per walk (armature + capsule body), baked to keyframes
    in one pass, then the driving empties removed, so each armature holds a plain action;
 3. a ground, the path drawn as a curve, a camera and Workbench settings;
 4. ``out/demo.blend`` and ``out/preview.png`` (and ``out/preview.mp4`` when this
    Blender build has FFmpeg), each written under a temporary name and renamed at the end,
-   so an interrupted run never leaves a half-written file.
+   so an interrupted run never leaves a half-written file;
+5. the crowd report ``out/crowd_report.json`` / ``.png``, measured on the baked armatures
+   (``batch.write_crowd_report``: the closest two characters over time, each one's route
+   error and stop, the foot figures).
 """
 from __future__ import annotations
 
@@ -61,6 +66,8 @@ def parse_args(argv):
     ap.add_argument("--raw-velocities", action="store_true",
                     help="keep the sampled root velocities (default: make them consistent with "
                          "stride and cadence, synthesis.generate_motion(consistent=True))")
+    ap.add_argument("--no-avoid", action="store_true",
+                    help="walk every lane alone (not planned together: characters may overlap)")
     ap.add_argument("--resolution", default="1280x720")
     ap.add_argument("--video", action="store_true", help="also render a short video (FFmpeg)")
     ap.add_argument("--video-resolution", default="480x270")
@@ -69,21 +76,30 @@ def parse_args(argv):
 
 
 def centre_path(length: float, n: int = 80) -> np.ndarray:
-    """The crowd's path: ground points (x, z) in metres (Y-up core space), a gentle S."""
+    """The crowd's path: ground points (x, z) in metres (Y-up core space), a gentle S (1 m
+    wide for 14 m and longer; narrower for shorter paths, so that the lanes 1.3-1.4 m to
+    either side never turn tighter than they are far from it and loop)."""
     z = np.linspace(0.0, length, n)
     ramp = np.clip(z / 3.0, 0.0, 1.0)
-    x = 1.0 * np.sin(2 * np.pi * z / length) * ramp * ramp * (3 - 2 * ramp)
+    x = min(1.0, length / 14.0) * np.sin(2 * np.pi * z / length) * ramp * ramp * (3 - 2 * ramp)
     return np.stack([x, z], 1)
 
 
-def offset_path(path: np.ndarray, lateral: float, back: float) -> np.ndarray:
-    """The path moved sideways (normal offset) and started `back` metres earlier."""
+def offset_path(path: np.ndarray, lateral: float, back: float, end_back: float = 0.0) -> np.ndarray:
+    """The path moved sideways (normal offset), started `back` metres earlier and ended
+    `end_back` metres earlier."""
     d = np.gradient(path, axis=0)
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     normal = np.stack([d[:, 1], -d[:, 0]], 1)
     lane = path + lateral * normal
     if back > 0:
         lane = np.concatenate([lane[:1] - d[:1] * back, lane], 0)
+    if end_back > 0:
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(lane, axis=0), axis=1))])
+        end = s[-1] - end_back
+        keep = s < end
+        last = np.array([np.interp(end, s, lane[:, 0]), np.interp(end, s, lane[:, 1])])
+        lane = np.concatenate([lane[keep], last[None]], 0)
     return lane
 
 
@@ -161,7 +177,7 @@ def style_colour(style: str, order: list) -> tuple:
 
 
 def build(args) -> dict:
-    from locostyle import synthesis
+    from locostyle import agents, synthesis
     from locostyle.library import Library
     from locostyle.blender import crowd, rig
     from locostyle.blender.importer import set_scene_timing
@@ -181,16 +197,29 @@ def build(args) -> dict:
     path = centre_path(args.length)
     lanes = len(styles)
     rows = int(math.ceil(args.count / lanes))
-    characters, lengths, meta = [], [], []
+    routes, lane_styles = [], []
     for i in range(args.count):
         lane, row = i % lanes, i // lanes
-        style = styles[lane]
         lateral = (lane - (lanes - 1) / 2) * 1.3 + 0.25 * ((row % 2) - 0.5)
-        lane_path = offset_path(path, lateral, back=1.6 * row)
-        t = time.perf_counter()
-        g = synthesis.generate_motion(lib, style=style, seed=args.seed * 1000 + i, path=lane_path,
-                                      candidates=args.candidates,
-                                      consistent=not args.raw_velocities)
+        # rows keep their formation: each starts and ends 1.6 m behind the one ahead
+        routes.append(offset_path(path, lateral, back=1.6 * row, end_back=1.6 * row))
+        lane_styles.append(styles[lane])
+    walks = []
+    t = time.perf_counter()
+    if args.no_avoid:
+        for i, (route, style) in enumerate(zip(routes, lane_styles)):
+            walks.append(synthesis.generate_motion(lib, style=style, seed=args.seed * 1000 + i,
+                                                   path=route, candidates=args.candidates,
+                                                   consistent=not args.raw_velocities))
+    else:
+        crowd_agents = [agents.Agent(route=route, style=style, group=i % lanes)
+                        for i, (route, style) in enumerate(zip(routes, lane_styles))]
+        stats = {}
+        _, walks = agents.walk_crowd(lib, crowd_agents, seed=args.seed, stats=stats)
+        log(f"planned and walked {len(walks)} characters together in {time.perf_counter() - t:.1f} s "
+            f"({stats['replans']} re-plans)")
+    characters, lengths, meta = [], [], []
+    for i, (g, route, style) in enumerate(zip(walks, routes, lane_styles)):
         name = f"LS_{i + 1:02d}_{style}"
         character = rig.create_character(name, lib.skeleton, g.positions, frame_start=1,
                                          collection=coll, body=True)
@@ -198,6 +227,8 @@ def build(args) -> dict:
         armature = bpy.data.objects[character.armature]
         root["locostyle_style"] = style
         armature["locostyle_style"] = style
+        # the route it walks (core axes, metres), for the crowd report
+        armature["locostyle_route"] = [float(v) for v in np.asarray(route, dtype=np.float64).ravel()]
         colour = style_colour(style, styles)
         if character.body:
             bpy.data.objects[character.body].color = (*colour, 1.0)
@@ -207,8 +238,7 @@ def build(args) -> dict:
         err = g.path_error if g.path_error is not None else float("nan")
         meta.append((name, style, g.n_frames, err))
         log(f"character {i + 1:2d}/{args.count} {style:8s} {g.n_frames} frames "
-            f"({g.n_frames * g.frame_time:.1f} s, path error {err:.2f} m) "
-            f"in {time.perf_counter() - t:.1f} s")
+            f"({g.n_frames * g.frame_time:.1f} s, path error {err:.2f} m)")
     last = max(lengths)
     set_scene_timing(scene, lib.frame_time, last, 1)
     log(f"baking {len(characters)} characters over {last} frames ...")
@@ -303,6 +333,22 @@ def render_video(scene, final: Path, resolution: str, frames: tuple) -> bool:
     return True
 
 
+def write_report(stem: Path) -> None:
+    """The crowd report of the baked armatures (``batch.write_crowd_report``), its PNG
+    written under a temporary name and renamed (the JSON is written that way already)."""
+    from locostyle.blender import batch
+
+    rigs = [o for o in bpy.data.objects if o.type == 'ARMATURE' and "locostyle_style" in o]
+    tmp = stem.with_name(".partial_" + stem.name)
+    rep = batch.write_crowd_report(rigs, str(tmp))
+    os.replace(f"{tmp}.json", f"{stem}.json")
+    if os.path.exists(f"{tmp}.png"):
+        os.replace(f"{tmp}.png", f"{stem}.png")
+    log(f"crowd report {stem}.json/.png: closest two characters {rep['closest_m']:.2f} m, "
+        f"{rep['frames_closer_than_0.45_m']} frames closer than 0.45 m, route error max "
+        f"{rep['route_max_m']:.2f} m")
+
+
 def main(argv) -> None:
     args = parse_args(argv)
     out = Path(args.out)
@@ -319,6 +365,7 @@ def main(argv) -> None:
     log(f"saved {out / 'demo.blend'}")
     render_still(scene, out / "preview.png", preview_frame)
     log(f"rendered {out / 'preview.png'} (frame {preview_frame})")
+    write_report(out / "crowd_report")
     if args.video:
         end = min(info["frames"], 1 + int(round(args.video_seconds / info["frame_time"])))
         start = max(1, preview_frame - (end - 1) // 2)

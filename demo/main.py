@@ -10,7 +10,8 @@ Steps, each reusing what an earlier run already built:
 3. report    loss curves and the training summary: out/report.png;
 4. crowd     a crowd walking along a path in three styles, built, baked, saved and
              rendered by headless Blender (demo/blender_scene.py): out/demo.blend,
-             out/preview.png and, where Blender has FFmpeg, out/preview.mp4.
+             out/preview.png and, where Blender has FFmpeg, out/preview.mp4; the crowd
+             report out/crowd_report.json/.png.
 
 Every file is written under a temporary name and renamed when complete, so Ctrl-C
 never leaves a broken output; the next run continues from what is complete.
@@ -298,6 +299,7 @@ def main(argv=None) -> int:
     say("done. Outputs:")
     rows = [("library", out / "demo_library.lsl"), ("training report", out / "report.png"),
             ("Blender scene", out / "demo.blend"), ("preview image", out / "preview.png"),
+            ("crowd report", out / "crowd_report.png"),
             ("preview video", out / "preview.mp4"), ("logs", LOGS)]
     for label, p in rows:
         if p.exists():

@@ -47,7 +47,8 @@ def demo_out(tmp_path_factory):
 
 def test_demo_writes_every_output(demo_out):
     out, stdout = demo_out
-    for name in ("demo_library.lsl", "report.png", "demo.blend", "preview.png"):
+    for name in ("demo_library.lsl", "report.png", "demo.blend", "preview.png", "crowd_report.png",
+                 "crowd_report.json"):
         assert (out / name).is_file() and (out / name).stat().st_size > 1000, name
         assert str(out / name) in stdout or name in stdout       # printed where it is
     assert not list(out.rglob(".partial_*"))
@@ -130,6 +131,19 @@ def test_report_png_has_the_curves(demo_out):
     img = mpimg.imread(out / "report.png")
     assert img.shape[0] > 500 and img.shape[1] > 800
     assert img[..., :3].std() > 0.05
+
+
+def test_the_crowd_is_planned_together_and_reported(demo_out):
+    """The demo's crowd is planned together (agents.walk_crowd): the report, measured on
+    the baked armatures, finds no two characters' hips closer than 0.45 m."""
+    import json
+
+    out, stdout = demo_out
+    rep = json.loads((out / "crowd_report.json").read_text())
+    assert rep["agents"] == 6 and len(rep["per_agent"]) == 6
+    assert rep["closest_m"] >= 0.45 and rep["frames_closer_than_0.45_m"] == 0, rep["closest_m"]
+    assert all(r["stop_from_goal_m"] < 1.0 for r in rep["per_agent"])
+    assert "planned and walked 6 characters together" in stdout or (out / "logs").is_dir()
 
 
 def test_second_run_reuses_the_library(demo_out):
