@@ -59,3 +59,28 @@ def test_planted_feet_stand_on_slope_and_bumps(lib):  # noqa: F811
 def test_a_bad_ground_function_is_a_clear_error(lib):  # noqa: F811
     with pytest.raises(ValueError, match="ground function"):
         synthesis.generate_motion(lib, steps=4, seed=0, ground=lambda x, z: np.zeros(3))
+
+
+def test_a_foot_that_comes_to_rest_at_the_end_stands_on_the_ground_under_its_ankle():
+    """The walk's last contact: flat, heel up, heel down again (the rest pose): its last
+    frames are keyed to the terrain under the ankle, not under the toe where the heel was
+    up (4.5 cm apart on a 10-degree slope with bumps)."""
+    from locostyle import pose
+    F = 40
+    pos = np.zeros((F, 21, 3), np.float32)
+    _, _, ankle, toe = pose.LEGS["L"]
+    pos[:, ankle] = (0.0, 0.08, 1.0)
+    pos[:, toe] = (0.0, 0.03, 1.15)
+    pos[10:25, ankle, 1] = 0.08 + np.sin(np.linspace(0, np.pi, 15)) * 0.06   # heel up, then down
+    planted = np.ones(F, bool)
+    phases = terrain._foot_phases(pos, planted, ankle)
+    assert len(phases) == 1
+    start, end, lift, rest = phases[0]
+    assert (start, end) == (0, F) and 10 < lift < rest < 25
+    ground = lambda x, z: 0.3 * np.asarray(z)           # noqa: E731  (rises 4.5 cm over the foot)
+    h = terrain.foot_offsets(pos, planted, ankle, toe, ground)
+    assert h[-1] == pytest.approx(0.3 * 1.0)            # under the ankle
+    assert h[rest - 1] == pytest.approx(0.3 * 1.15)     # on its toe: under the toe
+    # a contact that does not reach the walk's end keeps its toe phase to its end
+    planted[-3:] = False
+    assert terrain._foot_phases(pos, planted, ankle)[0][3] == F - 3

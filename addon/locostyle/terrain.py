@@ -67,18 +67,22 @@ def foot_offsets(positions: np.ndarray, planted: np.ndarray, ankle: int, toe: in
                  ground: Ground, ramp: int = footclean.DEFAULT_RAMP) -> np.ndarray:
     """(F,) the terrain height one foot stands at, frame by frame: during each contact the
     height under the planted ankle while the foot is flat and under the planted toe once
-    the heel lifts (eased over `ramp` frames); between contacts, a smoothstep from one
+    the heel lifts (eased over `ramp` frames), and eased back to the height under the ankle
+    where the walk ends standing on that foot and the heel comes down (``_foot_phases``);
+    between contacts, a smoothstep from one
     foothold's height to the next."""
     F = positions.shape[0]
     keys = []   # (first frame, last frame, height) of each foothold phase
-    for start, end in ct.contact_intervals(planted):
-        lift = start + footclean.heel_lift_frame(positions[start:end, ankle, 1])
+    for start, end, lift, rest in _foot_phases(positions, planted, ankle):
         flat = slice(start, max(lift, start + 1))
         h_heel = float(_heights(ground, positions[flat, ankle][:, [0, 2]].mean(0)))
         keys.append((start, max(lift, start + 1) - 1, h_heel))
-        if lift < end:
-            h_toe = float(_heights(ground, positions[lift:end, toe][:, [0, 2]].mean(0)))
-            keys.append((min(lift + ramp, end - 1), end - 1, h_toe))
+        if lift < rest:
+            h_toe = float(_heights(ground, positions[lift:rest, toe][:, [0, 2]].mean(0)))
+            keys.append((min(lift + ramp, rest - 1), rest - 1, h_toe))
+        if rest < end:   # the heel coming down: from the toe's height to the ankle's
+            h_rest = float(_heights(ground, positions[end - 1, ankle][[0, 2]]))
+            keys.append((end - 1, end - 1, h_rest))
     out = np.empty(F)
     if not keys:
         out[:] = _heights(ground, positions[:, ankle][:, [0, 2]])
@@ -91,6 +95,25 @@ def foot_offsets(positions: np.ndarray, planted: np.ndarray, ankle: int, toe: in
             out[f] = ha + (hb - ha) * footclean.smoothstep((f - a1) / n)
     last = keys[-1]
     out[last[0]:] = last[2]
+    return out
+
+
+def _foot_phases(positions: np.ndarray, planted: np.ndarray, ankle: int):
+    """(start, end, heel lift, rest) frames of each contact of one foot: flat from start to
+    the heel lift, on its toe from there to `rest`; where the contact lasts to the walk's
+    end and the heel comes down again after it lifted (the foot the walk ends standing on,
+    ``footclean.rest_feet``), `rest` is where it starts down, else the contact's end."""
+    F = positions.shape[0]
+    out = []
+    for start, end in ct.contact_intervals(planted):
+        h = positions[start:end, ankle, 1]
+        lift = start + footclean.heel_lift_frame(h)
+        rest = end
+        if end == F and lift < end - 1:
+            top = lift + int(np.argmax(positions[lift:end, ankle, 1]))
+            if positions[top, ankle, 1] - positions[end - 1, ankle, 1] > 0.5 * footclean.HEEL_LIFT:
+                rest = top
+        out.append((start, end, lift, rest))
     return out
 
 
@@ -140,12 +163,12 @@ def place_on_ground(positions: np.ndarray, frame_time: float, ground: Ground,
 
 def _toes_on_terrain(out: np.ndarray, flat: np.ndarray, planted: np.ndarray, ankle: int,
                      toe: int, ground: Ground) -> np.ndarray:
-    """While a planted foot is flat, its toe at the terrain's height under it plus the
-    toe's own height on flat ground (the foot takes the slope), turning about the ankle."""
+    """While a planted foot is flat (before its heel lifts, and at rest at the walk's end),
+    its toe at the terrain's height under it plus the toe's own height on flat ground (the
+    foot takes the slope), turning about the ankle."""
     res = out.copy()
-    for start, end in ct.contact_intervals(planted):
-        lift = start + footclean.heel_lift_frame(flat[start:end, ankle, 1])
-        for f in range(start, lift):
+    for start, end, lift, rest in _foot_phases(flat, planted, ankle):
+        for f in list(range(start, lift)) + list(range(rest, end)):
             want = float(_heights(ground, res[f, toe][[0, 2]].astype(np.float64))) + flat[f, toe, 1]
             footclean.toe_to_height(res, f, ankle, toe, want)
     return res

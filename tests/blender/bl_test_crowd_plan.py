@@ -223,3 +223,79 @@ def test_start_and_goal_empties_are_routes():
     assert len(rigs) == 1
     hips = _hips_tracks(rigs)
     assert np.linalg.norm(hips[0, -1, :2] - np.array((2.0, 7.0))) < 1.0, hips[0, -1]
+
+
+def _bumpy_slope(name, size_x=12.0, size_y=20.0, cell=0.2, slope_deg=10.0, bump=0.3, wavelength=3.0):
+    """A grid mesh rising along +Y by slope_deg with bumps of `bump` m peak to trough every
+    `wavelength` m (issue 13's ground), its lowest corner at (-size_x / 2, -2)."""
+    import math
+    nx, ny = int(round(size_x / cell)) + 1, int(round(size_y / cell)) + 1
+    xs = np.linspace(-size_x / 2, size_x / 2, nx)
+    ys = np.linspace(-2.0, size_y - 2.0, ny)
+    verts = [(x, y, math.tan(math.radians(slope_deg)) * y
+              + 0.5 * bump * math.sin(2 * math.pi * x / wavelength) * math.sin(2 * math.pi * y / wavelength))
+             for y in ys for x in xs]
+    faces = [(j * nx + i, j * nx + i + 1, (j + 1) * nx + i + 1, (j + 1) * nx + i)
+             for j in range(ny - 1) for i in range(nx - 1)]
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(verts, [], faces)
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _feet_tracks(rig):
+    """(frames, 4, 3) world positions of the foot and toe joints of a baked armature."""
+    scene = bpy.context.scene
+    first, last = (int(v) for v in rig.animation_data.action.frame_range)
+    out = np.empty((last - first + 1, 4, 3))
+    for f in range(first, last + 1):
+        scene.frame_set(f)
+        for j, name in enumerate(("Foot_L", "Toes_L", "Foot_R", "Toes_R")):
+            out[f - first, j] = tuple(rig.matrix_world @ rig.pose.bones[name].head)
+    return out
+
+
+def test_planted_feet_stand_on_a_bumpy_sloped_mesh():
+    """Issue 13's ground in Blender: one walk up a 10-degree slope with 30 cm bumps (a mesh,
+    found by ray casts) and the same walk on flat ground, both baked: wherever a foot stands
+    flat (its ankle and toe within 1 cm of their lowest), each joint stands as high above the
+    mesh under it as above the flat floor: 99 % of them within 1 cm, all within 4 cm on the
+    tiny library (0.8 / 3.0 cm measured: the worst is its walk's last step, where its toe
+    still slides; real capture is held to 2 cm in the core, test_quality_real)."""
+    import mathutils
+
+    path = blutil.train_tiny_library()
+    blutil.enable_addon()
+    import locostyle.blender as lsb
+
+    ground = _bumpy_slope("Bumps")
+    route = _curve("up", [(0.4, 0.0, 0.0), (0.4, 9.0, 0.0)])
+    kw = dict(library=str(path), count=1, routes=[route], lanes=1, seed=5, body=False,
+              bake=True, remove_drivers=True)
+    on_mesh = lsb.generate(ground=ground, name="mesh", **kw)[0]
+    flat = lsb.generate(name="flat", **kw)[0]
+    q, qf = _feet_tracks(on_mesh), _feet_tracks(flat)
+    assert q.shape == qf.shape
+    rest = np.percentile(qf[..., 2], 5, axis=0)
+    fps = bpy.context.scene.render.fps / bpy.context.scene.render.fps_base
+    speed = np.linalg.norm(np.gradient(qf[..., :2], axis=0), axis=-1) * fps
+    low = (qf[..., 2] - rest < 0.01) & (speed < 0.5)
+    # a foot flat on the ground: its ankle and its toe down (a raised heel over a slope
+    # stands as high above the ground under it as the slope makes it)
+    planted = np.repeat(low[:, 0::2] & low[:, 1::2], 2, axis=1)
+    print('flat-foot share %.3f' % planted.mean())
+    assert planted.mean() > 0.1
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    errors = []
+    for f, j in zip(*np.nonzero(planted)):
+        x, y, z = q[f, j]
+        hit, loc, *_ = bpy.context.scene.ray_cast(depsgraph, mathutils.Vector((x, y, z + 5.0)),
+                                                  mathutils.Vector((0, 0, -1)))
+        assert hit
+        errors.append(abs((z - loc.z) - qf[f, j, 2]))
+    print("feet flat on the bumpy slope: %d joint frames, height error max %.4f m, p99 %.4f m"
+          % (len(errors), max(errors), float(np.percentile(errors, 99))))
+    assert np.percentile(errors, 99) < 0.01 and max(errors) < 0.04
+    # the walk climbed the slope with its feet (about tan(10 deg) x 9 m = 1.6 m)
+    assert q[-1, :, 2].min() - q[0, :, 2].min() > 1.0
