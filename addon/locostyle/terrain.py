@@ -156,6 +156,12 @@ def place_on_ground(positions: np.ndarray, frame_time: float, ground: Ground,
     for side, col in (("L", ct.LEFT), ("R", ct.RIGHT)):
         hip, knee, ankle, toe = pose.LEGS[side]
         target, w, up, low = pins[side]
+        # and a planted ankle that the lowered pelvis took more than 1 cm along: solved back
+        # onto its foothold (it dropped 4 cm for a frame where only the weight above
+        # decided; the few mm of flat ground's drops stay, so flat ground changes nothing)
+        off = np.linalg.norm(out[:, ankle] - target, axis=1)
+        force = planted[:, col] * np.clip((off - 0.01) / 0.005, 0.0, 1.0)
+        w = np.maximum(w, force).astype(np.float32)
         out = pose.leg_ik(out, side, target, w, up, low)
         out = _toes_on_terrain(out, flat, planted[:, col], ankle, toe, ground)
     return out
