@@ -105,8 +105,9 @@ def test_real_walks_follow_a_route_with_corners(quality_run, tmp_path):
 def test_real_walks_stand_on_uneven_ground(quality_run):
     """On a 10-degree slope with 30 cm bumps (issue 13's ground figure): every planted foot
     joint stands as high above the terrain under it as above the flat floor, within 2 cm on
-    straight walks; on path walks that arrive standing 99 % within 1.5 cm and all within 3 cm
-    (the issue's 2 cm is missed there on single frames: 2.4 cm at worst)."""
+    straight walks; on path walks that arrive standing 99 % within 1.2 cm and all within 3 cm
+    (the issue's 2 cm is missed in the last frames of one walk of six, whose trailing heel
+    stays 2 cm up when it stops: 2.4 cm)."""
     from locostyle import skeleton as sk
     from locostyle import terrain
     lib, _, _ = quality_run
@@ -129,5 +130,5 @@ def test_real_walks_stand_on_uneven_ground(quality_run):
         err = np.abs(above - qf[..., 1])[planted]
         if "path" not in kw:
             assert err.max() < 0.02, (kw, err.max())
-        else:   # single frames reach 2.3-2.4 cm: where the other foot lands, and at the end
-            assert np.percentile(err, 99) < 0.015 and err.max() < 0.03, (kw, err.max())
+        else:   # 1.0-1.3 cm, and 2.4 cm in one walk's last frames: its trailing heel stays up
+            assert np.percentile(err, 99) < 0.012 and err.max() < 0.03, (kw, err.max())

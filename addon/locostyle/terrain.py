@@ -168,13 +168,16 @@ def place_on_ground(positions: np.ndarray, frame_time: float, ground: Ground,
 
 
 def _toes_on_terrain(out: np.ndarray, flat: np.ndarray, planted: np.ndarray, ankle: int,
-                     toe: int, ground: Ground) -> np.ndarray:
-    """While a planted foot is flat (before its heel lifts, and at rest at the walk's end),
-    its toe at the terrain's height under it plus the toe's own height on flat ground (the
-    foot takes the slope), turning about the ankle."""
+                     toe: int, ground: Ground, ramp: int = footclean.DEFAULT_RAMP) -> np.ndarray:
+    """While a planted foot is flat (before its heel lifts, and at rest at the walk's end)
+    and while its ankle eases from the heel's foothold height to the toe's (``ramp``
+    frames after the lift: its toe popped back by the difference, 2.3 cm on a bumpy slope,
+    before), its toe at the terrain's height under it plus the toe's own height on flat
+    ground (the foot takes the slope), turning about the ankle."""
     res = out.copy()
     for start, end, lift, rest in _foot_phases(flat, planted, ankle):
-        for f in list(range(start, lift)) + list(range(rest, end)):
+        eased = min(lift + ramp, rest)
+        for f in list(range(start, eased)) + list(range(rest, end)):
             want = float(_heights(ground, res[f, toe][[0, 2]].astype(np.float64))) + flat[f, toe, 1]
             footclean.toe_to_height(res, f, ankle, toe, want)
     return res

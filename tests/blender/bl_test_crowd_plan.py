@@ -260,9 +260,8 @@ def test_planted_feet_stand_on_a_bumpy_sloped_mesh():
     """Issue 13's ground in Blender: one walk up a 10-degree slope with 30 cm bumps (a mesh,
     found by ray casts) and the same walk on flat ground, both baked: wherever a foot stands
     flat (its ankle and toe within 1 cm of their lowest), each joint stands as high above the
-    mesh under it as above the flat floor: 99 % of them within 1 cm, all within 4 cm on the
-    tiny library (0.8 / 3.0 cm measured: the worst is its walk's last step, where its toe
-    still slides; real capture is held to 2 cm in the core, test_quality_real)."""
+    mesh under it as above the flat floor: 99 % within 1 cm, all within 2 cm (0.45 / 1.1 cm
+    measured; 3.0 cm before the toe followed the terrain while the ankle eases onto it)."""
     import mathutils
 
     path = blutil.train_tiny_library()
@@ -296,6 +295,6 @@ def test_planted_feet_stand_on_a_bumpy_sloped_mesh():
         errors.append(abs((z - loc.z) - qf[f, j, 2]))
     print("feet flat on the bumpy slope: %d joint frames, height error max %.4f m, p99 %.4f m"
           % (len(errors), max(errors), float(np.percentile(errors, 99))))
-    assert np.percentile(errors, 99) < 0.01 and max(errors) < 0.04
+    assert np.percentile(errors, 99) < 0.01 and max(errors) < 0.02
     # the walk climbed the slope with its feet (about tan(10 deg) x 9 m = 1.6 m)
     assert q[-1, :, 2].min() - q[0, :, 2].min() > 1.0
