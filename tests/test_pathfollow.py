@@ -68,3 +68,44 @@ def test_travel_distance():
     assert pathfollow.travel_distance(straight_walk(seconds=10.0, speed=1.2), FT) == \
         pytest.approx(1.2 * (10.0 - 2 * FT), rel=0.01)
     assert pathfollow.travel_distance(np.zeros((1, 66), np.float32), FT) == 0.0
+
+
+def _self_crossings(p):
+    """Pairs of non-adjacent segments of polyline p that cross."""
+    out = []
+    for i in range(len(p) - 1):
+        for j in range(i + 2, len(p) - 1):
+            a, b, c, d = p[i], p[i + 1], p[j], p[j + 1]
+            r, q = b - a, d - c
+            den = r[0] * q[1] - r[1] * q[0]
+            if abs(den) < 1e-12:
+                continue
+            t = ((c - a)[0] * q[1] - (c - a)[1] * q[0]) / den
+            u = ((c - a)[0] * r[1] - (c - a)[1] * r[0]) / den
+            if 0 < t < 1 and 0 < u < 1:
+                out.append((i, j))
+    return out
+
+
+def test_small_loops_are_cut_from_a_lane_and_big_crossings_kept():
+    """A lane 1.4 m inside an S whose bends have a 1.24 m radius loops back on itself
+    (the planner then never got its agent past it); remove_small_loops cuts the loops,
+    keeps the rest of the lane, and leaves a figure of eight (a crossing 12 m of path
+    apart) as it is."""
+    from locostyle import synthesis
+    z = np.linspace(0.0, 7.0, 80)
+    ramp = np.clip(z / 3.0, 0.0, 1.0)
+    path = np.stack([np.sin(2 * np.pi * z / 7.0) * ramp * ramp * (3 - 2 * ramp), z], 1)
+    d = np.gradient(path, axis=0)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    lane = path + 1.4 * np.stack([d[:, 1], -d[:, 0]], 1)
+    assert _self_crossings(lane)
+    cut = synthesis.remove_small_loops(lane, 8 * 1.4)
+    assert not _self_crossings(cut)
+    np.testing.assert_allclose(cut[0], lane[0])
+    np.testing.assert_allclose(cut[-1], lane[-1])
+    assert len(cut) < len(lane)
+    t = np.linspace(-0.5, 2 * np.pi - 0.5, 121)
+    eight = np.stack([2 * np.sin(t), np.sin(2 * t)], 1)      # crosses itself at the origin
+    assert _self_crossings(eight)
+    np.testing.assert_allclose(synthesis.remove_small_loops(eight, 3.0), eight)

@@ -595,6 +595,43 @@ def path_polyline(path) -> np.ndarray:
     return p
 
 
+def remove_small_loops(points: np.ndarray, max_loop: float) -> np.ndarray:
+    """A ground polyline (N, 2) with every loop of at most `max_loop` metres cut out: where
+    segment i crosses a later segment j (not its neighbour) within that much path, the
+    points between are replaced by the crossing. Offsetting a curve sideways by more than
+    its radius makes such loops (a lane that turns back on itself, which a walker cannot
+    follow); longer crossings (a route that crosses itself on purpose) are kept."""
+    p = np.asarray(points, dtype=np.float64)
+    out = [p[0]]
+    i = 0
+    n = len(p)
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    while i < n - 1:
+        a, b = p[i], p[i + 1]
+        cut = None
+        for j in range(i + 2, n - 1):
+            if cum[j] - cum[i + 1] > max_loop:
+                break
+            c, d = p[j], p[j + 1]
+            r, q = b - a, d - c
+            den = r[0] * q[1] - r[1] * q[0]
+            if abs(den) < 1e-12:
+                continue
+            t = ((c - a)[0] * q[1] - (c - a)[1] * q[0]) / den
+            u = ((c - a)[0] * r[1] - (c - a)[1] * r[0]) / den
+            if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
+                cut = (j, a + t * r)
+        if cut is None:
+            out.append(b)
+            i += 1
+        else:   # the farthest crossing within reach: the whole loop goes
+            j, x = cut
+            out.append(x)
+            out.append(p[j + 1])
+            i = j + 1
+    return path_polyline(np.array(out))
+
+
 class Polyline:
     """Arc-length parametrised 2D polyline."""
 
@@ -912,4 +949,5 @@ def parse_path(text: str) -> np.ndarray:
 
 
 __all__ = ["GeneratedMotion", "generate_motion", "sample_clips", "parse_path", "path_error",
+           "remove_small_loops",
            "Sequence"]

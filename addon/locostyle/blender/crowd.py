@@ -245,7 +245,8 @@ def offset_polyline(points: np.ndarray, offset: float) -> np.ndarray:
     """A copy of a ground polyline (N, 2) shifted sideways by ``offset`` metres (positive:
     to the left of the direction of travel, Y up): every vertex moves along
     the bisector of its two segments' normals, by the mitre length that keeps both
-    segments ``offset`` away (capped at twice the offset at sharp corners)."""
+    segments ``offset`` away (capped at twice the offset at sharp corners); the loops that
+    makes inside bends tighter than the offset are cut out (``synthesis.remove_small_loops``)."""
     d = np.diff(points, axis=0)
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
     # (dx, dz) turned a quarter about +Y: walking along +z, +x is on the left
@@ -254,7 +255,10 @@ def offset_polyline(points: np.ndarray, offset: float) -> np.ndarray:
     vertex /= np.maximum(np.linalg.norm(vertex, axis=1, keepdims=True), 1e-12)
     seg_n = np.vstack([normals[:1], normals])  # a normal of a segment meeting the vertex
     cos_half = np.clip(np.sum(vertex * seg_n, axis=1), 0.5, 1.0)
-    return points + vertex * (offset / cos_half)[:, None]
+    lane = points + vertex * (offset / cos_half)[:, None]
+    # inside a bend tighter than the offset the lane loops back on itself: cut that out
+    from .. import synthesis
+    return synthesis.remove_small_loops(lane, 8.0 * abs(offset)) if offset else lane
 
 
 def curve_paths(count: int, spacing: float, curve: bpy.types.Object, lanes: int = 0
