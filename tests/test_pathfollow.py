@@ -71,20 +71,12 @@ def test_travel_distance():
 
 
 def _self_crossings(p):
-    """Pairs of non-adjacent segments of polyline p that cross."""
-    out = []
-    for i in range(len(p) - 1):
-        for j in range(i + 2, len(p) - 1):
-            a, b, c, d = p[i], p[i + 1], p[j], p[j + 1]
-            r, q = b - a, d - c
-            den = r[0] * q[1] - r[1] * q[0]
-            if abs(den) < 1e-12:
-                continue
-            t = ((c - a)[0] * q[1] - (c - a)[1] * q[0]) / den
-            u = ((c - a)[0] * r[1] - (c - a)[1] * r[0]) / den
-            if 0 < t < 1 and 0 < u < 1:
-                out.append((i, j))
-    return out
+    """Pairs of non-adjacent segments of polyline p that cross (orientation test)."""
+    def side(a, b, c):
+        return np.sign((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+    return [(i, j) for i in range(len(p) - 1) for j in range(i + 2, len(p) - 1)
+            if side(p[i], p[i + 1], p[j]) * side(p[i], p[i + 1], p[j + 1]) < 0
+            and side(p[j], p[j + 1], p[i]) * side(p[j], p[j + 1], p[i + 1]) < 0]
 
 
 def test_small_loops_are_cut_from_a_lane_and_big_crossings_kept():
