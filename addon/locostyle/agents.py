@@ -455,7 +455,7 @@ def synthesise_crowd(library: Library, agents: Sequence[Agent], plans: Sequence[
 REPLANS = 2
 REPLAN_GROWTH = 0.1
 #: ... already where walks come closer than min_distance + REPLAN_MARGIN (m): a margin for
-#: the walks of other libraries (the 22 of 84 scenes that kept 0.45-0.47 m: 0.458-0.57 m)
+#: the walks of other libraries (the 26 of 84 scenes that kept 0.45-0.48 m: now 0.458-0.572 m)
 REPLAN_MARGIN = 0.03
 #: a re-planned agent whose plan moved nowhere more than this (m) keeps its walk
 SAME_PLAN = 1e-3
