@@ -69,8 +69,7 @@ def foot_offsets(positions: np.ndarray, planted: np.ndarray, ankle: int, toe: in
     height under the planted ankle while the foot is flat and under the planted toe once
     the heel lifts (eased over `ramp` frames), and eased back to the height under the ankle
     where the walk ends standing on that foot and the heel comes down (``_foot_phases``);
-    between contacts, a smoothstep from one
-    foothold's height to the next."""
+    between contacts, a smoothstep from one foothold's height to the next."""
     F = positions.shape[0]
     keys = []   # (first frame, last frame, height) of each foothold phase
     for start, end, lift, rest in _foot_phases(positions, planted, ankle):
