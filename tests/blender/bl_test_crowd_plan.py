@@ -108,7 +108,8 @@ def test_style_changes_along_a_curve():
 
 def test_batch_plans_a_crossing_and_writes_the_report():
     """The batch line with --routes, --avoid, --speed and --report: the .blend and a crowd
-    report beside it, whose closest distance is measured on the baked characters."""
+    report beside it, whose closest distance is measured on the baked characters; --goals
+    START>GOAL with empties; bad --speed, --style-change and --goals are refused."""
     import json
 
     from locostyle.blender import batch
@@ -128,7 +129,18 @@ def test_batch_plans_a_crossing_and_writes_the_report():
     assert rep["agents"] == 4 and rep["closest_m"] >= 0.45, rep["closest_m"]
     assert rep["route_max_m"] < 0.6
     assert (folder / "crowd.report.png").stat().st_size > 5000
-    for bad in (["--speed", "1.2-0.8"], ["--style-change", "x:old"]):
+    # --goals: start and goal empties
+    _empty("G_start", (3.0, 0.0, 0.0))
+    _empty("G_goal", (3.0, 8.0, 0.0))
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene_file))
+    out2 = folder / "goals.blend"
+    assert batch.main(["blender", "--", "--library", str(lib), "--scene-file", str(scene_file),
+                       "--goals", "G_start>G_goal", "--count", "1", "--avoid", "--report",
+                       "--no-body", "--out", str(out2)]) == 0
+    rep = json.loads((folder / "goals.report.json").read_text())
+    assert rep["agents"] == 1 and rep["stop_from_goal_max_m"] < 1.0, rep["stop_from_goal_max_m"]
+    for bad in (["--speed", "1.2-0.8"], ["--style-change", "x:old"], ["--goals", "G_start"],
+                ["--goals", "G_start>"]):
         try:
             batch.main(["blender", "--", "--library", str(lib), "--out", str(out), *bad])
         except SystemExit as exc:

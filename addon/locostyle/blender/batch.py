@@ -71,6 +71,17 @@ def parse_speed(text: str) -> tuple[float, float]:
     return lo, hi
 
 
+def parse_goals(text: str) -> list[str]:
+    """'START>GOAL,START>GOAL,...': routes from a start object to a goal object (empties,
+    with waypoints between if wanted: 'A>Gate>B')."""
+    routes = [r.strip() for r in text.split(",") if r.strip()]
+    bad = [r for r in routes if ">" not in r or not all(n.strip() for n in r.split(">"))]
+    if not routes or bad:
+        raise argparse.ArgumentTypeError(
+            f"--goals expects START>GOAL pairs of object names joined by commas, got '{text}'")
+    return routes
+
+
 def parse_style_change(text: str) -> tuple[float, str]:
     """'METRES:STYLE': from that far along its walk a character changes style."""
     m, _, style = text.partition(":")
@@ -113,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--routes", default=None, metavar="CURVE,START>GOAL",
                    help="routes in --scene-file: curve objects, or objects (empties) joined by '>' "
                         "from start to goal; --count characters walk each, on --lanes")
+    p.add_argument("--goals", type=parse_goals, default=[], metavar="START>GOAL,...",
+                   help="routes from a start object to a goal object in --scene-file (empties; "
+                        "'A>Gate>B' with waypoints); added to --routes")
     p.add_argument("--avoid", action="store_true",
                    help="plan the characters together so that none walks through another")
     p.add_argument("--radius", type=float, default=0.35, help="personal space with --avoid (m)")
@@ -239,7 +253,14 @@ def _generate(lsb, library, args, progress):
                         body=not args.no_body, bake=True, remove_drivers=not args.keep_rig,
                         action=args.action, progress=progress, avoid=args.avoid, radius=args.radius,
                         speed=args.speed, ground=args.ground, style_changes=args.style_change,
-                        routes=[r for r in args.routes.split(",") if r] if args.routes else None)
+                        routes=_routes(args))
+
+
+def _routes(args) -> list[str] | None:
+    """--routes and --goals together (None: neither given)."""
+    routes = [r for r in args.routes.split(",") if r] if args.routes else []
+    routes += args.goals
+    return routes or None
 
 
 def _finish(rigs, library, args, t0) -> int:
