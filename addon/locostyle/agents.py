@@ -492,9 +492,7 @@ def walk_crowd(library: Library, agents: Sequence[Agent], avoid: bool = True, se
         stats["synthesis_s"] += time.perf_counter() - t1
         if min_distance is None or not avoid or len(agents) < 2:
             return plans, motions
-        close = _too_close(agents, motions, float(min_distance) + REPLAN_MARGIN)
-        closest = closest_approach([(g.positions, g.frame_time, a.delay)
-                                    for a, g in zip(agents, motions)])[0] if close.size else math.inf
+        close, closest = _close_agents(agents, motions, float(min_distance) + REPLAN_MARGIN)
         stats["closest"].append(closest if close.size else None)
         if best is None or closest > best[0]:
             best = (closest, plans, motions)
@@ -518,12 +516,19 @@ def _same_plan(a: Plan, b: Plan, tolerance: float = SAME_PLAN) -> bool:
                for p in (a, b))
 
 
-def _too_close(agents: Sequence[Agent], motions, min_distance: float) -> np.ndarray:
-    """Indices of the agents whose hips come closer than min_distance to another's."""
+def _close_agents(agents: Sequence[Agent], motions, min_distance: float
+                  ) -> Tuple[np.ndarray, float]:
+    """(indices of the agents whose hips come closer than min_distance to another's, the
+    closest two agents' distance among them: inf where none is that close)."""
     hips, _ = _hips_tracks(agents, motions)
     lo, hi = hips.min(axis=1), hips.max(axis=1)
-    return np.array([k for k in range(len(agents))
-                     if _clearance(k, hips[k], hips, lo, hi, min_distance)[0] > 0], dtype=np.int64)
+    close, closest = [], math.inf
+    for k in range(len(agents)):
+        d = _nearest_other(k, hips[k], hips, lo, hi, min_distance)
+        if d is not None and d.min() < min_distance:
+            close.append(k)
+            closest = min(closest, float(d.min()))
+    return np.array(close, dtype=np.int64), closest
 
 
 #: steps drawn per primitive for a crowd's one estimate of a style's strides (a walk alone
@@ -573,13 +578,20 @@ def _clearance(k: int, h: np.ndarray, tracks: np.ndarray, lo: np.ndarray, hi: np
                min_distance: float) -> Tuple[int, float]:
     """``_shortfall`` of track h (F, 2) (agent k's) against the other tracks (n, F, 2),
     whose bounding boxes are lo, hi (n, 2): only those whose boxes come near are measured."""
-    a, b = h.min(axis=0) - min_distance, h.max(axis=0) + min_distance
+    d = _nearest_other(k, h, tracks, lo, hi, min_distance)
+    return (0, 0.0) if d is None else _shortfall(d, min_distance)
+
+
+def _nearest_other(k: int, h: np.ndarray, tracks: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                   within: float) -> Optional[np.ndarray]:
+    """(F,) the distance from track h (agent k's) to the nearest of the other tracks whose
+    bounding boxes (lo, hi) come within `within` of its own; None where none does."""
+    a, b = h.min(axis=0) - within, h.max(axis=0) + within
     near = np.flatnonzero(np.all(lo <= b, axis=1) & np.all(hi >= a, axis=1))
     near = near[near != k]
     if near.size == 0:
-        return 0, 0.0
-    d = np.linalg.norm(tracks[near] - h[None], axis=2).min(axis=0)
-    return _shortfall(d, min_distance)
+        return None
+    return np.linalg.norm(tracks[near] - h[None], axis=2).min(axis=0)
 
 
 def separate_walks(agents: Sequence[Agent], motions: List, walk, seed: int,
